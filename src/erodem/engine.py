@@ -396,7 +396,8 @@ class DEMEngine:
     def energy(self) -> dict[str, float]:
         """Energies [J] at the time of the last force evaluation t (leapfrog-synchronised).
 
-        ``kinetic`` with v(t) = v(t+dt/2) - F dt/(2m); ``elastic`` stored in the
+        ``kinetic`` with v(t) = v(t+dt/2) - F dt/(2m) (F the resultant before local
+        damping, so exact without it); ``elastic`` stored in the
         normal and shear springs (exact for the linear model); ``gravitational``
         m g . x(t) relative to the origin.
         """

@@ -195,6 +195,8 @@ class Simulation:
         )
         engine = DEMEngine(state, walls, model, dt=sc.dem.timestep, local_damping=sc.dem.local_damping,
                            threads=sc.dem.threads, force_timestep=sc.dem.force_timestep)
+        if getattr(specimen, "contacts", None) is not None:
+            specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
         cyl = walls.cylinders[0]
         self.container_radius = cyl.radius
         self.center = cyl.center

@@ -40,7 +40,8 @@ class ParticleState:
     ids : int64[n]
         Persistent grain identifiers, unique over the whole run.
     force, torque : float64[n, 3]
-        Resultant force [N] and moment [N m] of the last step (after damping).
+        Resultant force [N] and moment [N m] of the last step, before local damping
+        (the unbalanced force of the equilibrium criterion).
     x_ref : float64[n, 3]
         Positions at the reference time (start of a run), for displacements [m].
     """

@@ -1,5 +1,6 @@
 """Specimen packing on a small specimen (Ø 10 mm x 10 mm, 2 mm + 1 mm grains, 4:1 by
-mass, ~250 grains): porosity, containment, determinism, sample-file round trip."""
+mass, ~250 grains): equilibrium, porosity, containment, determinism, sample-file round
+trip, and a reloaded specimen staying at rest."""
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from erodem.specimen import (
     PackingParameters,
     SampleSpec,
     generate,
+    make_engine,
 )
 from erodem.specimen import measure
 from erodem.specimen.io import load_specimen, read_grain_csv, save_specimen, write_grain_csv
@@ -18,10 +20,12 @@ from erodem.specimen.io import load_specimen, read_grain_csv, save_specimen, wri
 #: issue 3: porosity within +-0.02 of the target after settling
 POROSITY_TOL = 0.02
 #: a target this grading reaches in this container without locked-in stress (measured
-#: natural porosity about 0.45-0.47, docs/specimen.md)
-SMALL_TARGET_POROSITY = 0.47
-#: settling budget of the fast tests (equilibrium itself: test_equilibrium_criterion)
-FAST_MAX_STEPS = 20_000
+#: porosity of the default protocol about 0.42, docs/specimen.md)
+SMALL_TARGET_POROSITY = 0.42
+#: settling budget per stage (the default protocol needs ~275k steps in all)
+FAST_MAX_STEPS = 200_000
+#: the lid is set on the settled surface: it may carry at most this x the sample weight
+LID_LOAD_TOL = 1e-3
 
 
 def _small_spec(seed=3, **packing):
@@ -92,11 +96,35 @@ def test_packing_from_grain_csv(small, tmp_path):
     assert again.report.porosity == pytest.approx(small.report.porosity, abs=POROSITY_TOL)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the mean unbalanced-force ratio of this loose, "
-                   "gravity-only packing fluctuates at 1e-3..1e-2 (rolling surface grains); "
-                   "see docs/specimen.md, open issue")
-def test_equilibrium_criterion():
-    sp = generate(_small_spec(max_steps=400_000))
-    assert sp.report.converged
-    assert sp.report.unbalanced_force_ratio < sp.spec.packing.unbalanced_force_tol
+def test_equilibrium_criterion(small):
+    r = small.report
+    assert r.converged, r.note
+    tol = small.spec.packing.unbalanced_force_tol
+    assert max(r.unbalanced_force_ratio_by_fraction.values()) < tol
+    assert r.unbalanced_force_ratio < tol
+    assert r.max_overlap_ratio < small.spec.packing.max_overlap_ratio
+    assert r.final_timestep == small.dem.timestep
+
+
+def _at_rest(specimen, steps):
+    """Run ``steps`` at the run's step, no damping; (ratio, lid load / weight, max |v|)."""
+    e = make_engine(specimen, local_damping=0.0)
+    e.run(steps)
+    weight = float(e.state.mass.sum()) * 9.81
+    worst = float(np.max(measure.unbalanced_force_ratio_by_fraction(e)))
+    return worst, e.wall_normal_force("lid") / weight, float(np.abs(e.state.v).max())
+
+
+def test_reloaded_specimen_stays_at_rest(small, tmp_path):
+    """The sample file keeps the contact histories: a new engine on the reloaded
+    specimen, at the run's step and without damping, stays in equilibrium; the lid
+    touches the settled surface without load."""
+    back = load_specimen(save_specimen(small, tmp_path / "small.h5"))
+    np.testing.assert_array_equal(back.contacts.pair_shear, small.contacts.pair_shear)
+    ratio, lid_load, _ = _at_rest(back, small.spec.packing.final_steps)
+    assert ratio < small.spec.packing.unbalanced_force_tol
+    assert lid_load < LID_LOAD_TOL
+    # without the histories every contact restarts without friction force: the sample moves
+    back.contacts = None
+    ratio_without, _, _ = _at_rest(back, small.spec.packing.final_steps)
+    assert ratio_without > 10 * ratio

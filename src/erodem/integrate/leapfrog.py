@@ -298,6 +298,13 @@ def grain_update(
             tx += hx
             ty += hy
             tz += hz
+        # the resultant before damping: the unbalanced force of the equilibrium checks
+        force[i, 0] = fx
+        force[i, 1] = fy
+        force[i, 2] = fz
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
         if local_damping > 0.0:
             fx -= local_damping * abs(fx) * _sign(v[i, 0])
             fy -= local_damping * abs(fy) * _sign(v[i, 1])
@@ -305,12 +312,6 @@ def grain_update(
             tx -= local_damping * abs(tx) * _sign(omega[i, 0])
             ty -= local_damping * abs(ty) * _sign(omega[i, 1])
             tz -= local_damping * abs(tz) * _sign(omega[i, 2])
-        force[i, 0] = fx
-        force[i, 1] = fy
-        force[i, 2] = fz
-        torque[i, 0] = tx
-        torque[i, 1] = ty
-        torque[i, 2] = tz
         if fixed[i] != 0:
             v[i, 0] = 0.0
             v[i, 1] = 0.0

@@ -106,7 +106,8 @@ class _ProgressBar:
     def __call__(self, event) -> None:
         self.bar.update(event.steps - self.last)
         self.last = event.steps
-        self.bar.set_postfix(stage=event.stage, scale=f"{event.radius_scale:.3f}",
+        self.bar.set_postfix(stage=event.stage, g=f"{event.gravity_factor:.3g}",
+                             scale=f"{event.radius_scale:.3f}",
                              ratio=f"{event.unbalanced_force_ratio:.1e}",
                              overlap=f"{event.max_overlap_ratio:.1e}", refresh=False)
 

@@ -18,6 +18,11 @@
                       distribution, name (one entry per fraction)
     /report           attrs: the scalar fields of the packing report;
                       datasets band_edges_m, band_porosity
+    /contacts         (format_version >= 2) the shear springs, so that a reloaded
+                      specimen is still at rest:
+    /contacts/pair_first, pair_second   int64[P]  grain indices (rows of /grains)
+    /contacts/pair_shear                float64[P, 3]  shear force of the pair [N]
+    /contacts/walls/<name>              float64[n, 3]  shear force on each wall [N]
 
 **Grain CSV**: a header row ``x,y,z,radius[,fraction]``, then one grain per row,
 SI metres (fraction an integer index, default 0). Written with 17 significant
@@ -35,12 +40,13 @@ import numpy as np
 from erodem import __version__
 from erodem.domain.walls import WallSet
 from erodem.specimen.grading import SpecimenError
-from erodem.specimen.pack import PackingReport, Specimen
+from erodem.specimen.pack import ContactHistory, PackingReport, Specimen
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 
 FORMAT_NAME = "erodem-specimen"
-FORMAT_VERSION = 1
+#: 2: adds /contacts (version 1 files load without contact history)
+FORMAT_VERSION = 2
 #: grain CSV columns (fraction optional)
 CSV_COLUMNS = ("x", "y", "z", "radius")
 CSV_FRACTION_COLUMN = "fraction"
@@ -101,6 +107,15 @@ def save_specimen(specimen: Specimen, path: str | Path) -> Path:
                 r.attrs[key] = value
         r.create_dataset("band_edges_m", data=np.asarray(specimen.report.band_edges))
         r.create_dataset("band_porosity", data=np.asarray(specimen.report.band_porosity))
+        if specimen.contacts is not None:
+            h = specimen.contacts
+            cg = f.create_group("contacts")
+            cg.create_dataset("pair_first", data=h.pair_first)
+            cg.create_dataset("pair_second", data=h.pair_second)
+            cg.create_dataset("pair_shear", data=h.pair_shear)
+            wg = cg.create_group("walls")
+            for name, shear in h.wall_shear.items():
+                wg.create_dataset(name, data=shear)
     return path
 
 
@@ -132,13 +147,20 @@ def load_specimen(path: str | Path) -> Specimen:
             walls[name].friction = float(c.attrs[f"friction_{name}"])
         if not bool(c.attrs["lid_active"]):
             walls.remove("lid")
+        contacts = None
+        if "contacts" in f:
+            cg = f["contacts"]
+            contacts = ContactHistory(
+                cg["pair_first"][()], cg["pair_second"][()], cg["pair_shear"][()],
+                {name: cg["walls"][name][()] for name in cg["walls"]},
+            )
     state = ParticleState.from_arrays(
         arrays["x"], arrays["radius"], arrays["density"], v=arrays["v"], omega=arrays["omega"],
         friction=arrays["friction"], fraction=arrays["fraction"],
     )
     state.ids[:] = arrays["ids"]
     state.next_id = int(arrays["ids"].max()) + 1 if state.n else 0
-    return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem)
+    return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem, contacts=contacts)
 
 
 def _dem_dict(dem: DemSettings) -> dict:

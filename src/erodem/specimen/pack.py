@@ -30,6 +30,7 @@ placement uses one ``numpy.random.Generator``; the kernels sum in a fixed order)
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
@@ -43,7 +44,7 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine, TimestepError
 from erodem.specimen import measure
 from erodem.specimen.grading import SpecimenError
-from erodem.specimen.placement import place
+from erodem.specimen.placement import place, place_among, size_groups
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 from erodem.units import GRAVITY_M_S2
@@ -75,6 +76,14 @@ STAGE_CHECK_STEPS = 100
 CRITICAL_STEP_SAFETY = 0.5
 #: the lid is raised by this factor x its largest grain overlap per check (servo)
 LID_RAISE_GAIN = 1.0
+#: with the servo, the lid is lifted this many largest-grain diameters above the
+#: sample while it settles (a free top surface)
+LID_CLEARANCE_DIAMETERS = 1.0
+#: solid fraction of the loose placement the skeleton is deposited from (random
+#: sequential addition jams near 0.38 in bulk, less in narrow tubes)
+DEPOSITION_SOLID_FRACTION = 0.2
+#: the deposition container is made this much taller when the placement does not fit
+DEPOSITION_HEIGHT_RETRY = 1.25
 #: most placement retries (radius scale x retry factor each)
 MAX_PLACEMENT_TRIES = 40
 
@@ -183,6 +192,9 @@ class PackingReport:
     lid_removed: bool
     converged: bool
     note: str = ""
+    #: largest grain speed [m s-1] (translation, and rotation x radius) at the last
+    #: check, before the velocities are set to zero
+    max_speed: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -206,6 +218,7 @@ class PackingReport:
         lines.append(f"  coordination Z   {self.coordination_number:.3f} ({self.contacts:,} contacts, "
                      f"{self.wall_contacts:,} wall contacts)")
         lines.append(f"  max overlap      {self.max_overlap_ratio:.3e} x smaller radius")
+        lines.append(f"  max grain speed  {self.max_speed:.3e} m/s (at the last check; then set to 0)")
         by = ", ".join(f"{k} {v:.2e}" for k, v in self.unbalanced_force_ratio_by_fraction.items())
         lines.append(f"  unbalanced force {self.unbalanced_force_ratio:.3e} (mean ratio; by fraction: {by})")
         lines.append(f"  steps            {self.steps:,} ({self.growth_steps:,} growth, "
@@ -220,14 +233,76 @@ class PackingReport:
 
 
 @dataclass
+class ContactHistory:
+    """The shear springs of a packed specimen [N], so that it is still at rest when a
+    new engine is built on it (without them every contact would start with no
+    friction force and the sample would slump).
+
+    Attributes
+    ----------
+    pair_first, pair_second : int64[P]
+        Grain indices (in the specimen's grain order) of the pairs with a history.
+    pair_shear : float64[P, 3]
+        Shear force of each pair in the engine's convention for (first, second) [N].
+    wall_shear : dict of str -> float64[n, 3]
+        Shear force of each grain on each named wall [N].
+    """
+
+    pair_first: np.ndarray
+    pair_second: np.ndarray
+    pair_shear: np.ndarray
+    wall_shear: dict[str, np.ndarray]
+
+    @classmethod
+    def capture(cls, engine: DEMEngine) -> "ContactHistory":
+        nb = engine.neighbors
+        keep = np.any(nb.shear != 0.0, axis=1)
+        walls = {w.name: engine.plane_shear[k].copy() for k, w in enumerate(engine.walls.planes)}
+        walls.update({w.name: engine.cyl_shear[k].copy() for k, w in enumerate(engine.walls.cylinders)})
+        return cls(nb.first[keep].astype(np.int64), nb.col[keep].astype(np.int64),
+                   nb.shear[keep].copy(), walls)
+
+    def apply(self, engine: DEMEngine) -> None:
+        """Set these histories on ``engine`` (same grains, same order).
+
+        Pairs are matched by their grain indices (a pair listed the other way round
+        gets the opposite shear force); pairs the new list does not hold are dropped,
+        and so are the histories of inactive walls.
+        """
+        nb, n = engine.neighbors, engine.state.n
+        if self.wall_shear and next(iter(self.wall_shear.values())).shape[0] != n:
+            raise ValueError(f"contact history of {next(iter(self.wall_shear.values())).shape[0]} "
+                             f"grains for an engine of {n}")
+        shear = np.zeros((nb.n_pairs, 3))
+        if self.pair_first.size and nb.n_pairs:
+            saved = self.pair_first * n + self.pair_second
+            order = np.argsort(saved)
+            saved = saved[order]
+            first, col = nb.first.astype(np.int64), nb.col.astype(np.int64)
+            for key, sign in ((first * n + col, 1.0), (col * n + first, -1.0)):
+                pos = np.minimum(np.searchsorted(saved, key), saved.size - 1)
+                hit = saved[pos] == key
+                shear[hit] = sign * self.pair_shear[order[pos[hit]]]
+        nb.set_history(shear)
+        for k, w in enumerate(engine.walls.planes):
+            if w.active and w.name in self.wall_shear:
+                engine.plane_shear[k] = self.wall_shear[w.name]
+        for k, w in enumerate(engine.walls.cylinders):
+            if w.active and w.name in self.wall_shear:
+                engine.cyl_shear[k] = self.wall_shear[w.name]
+
+
+@dataclass
 class Specimen:
-    """A packed specimen: grains, container (lid on unless removed), request, report."""
+    """A packed specimen: grains, container (lid on unless removed), request, report,
+    and the contact shear histories (``None`` for a sample file without them)."""
 
     state: ParticleState
     walls: WallSet
     spec: SampleSpec
     report: PackingReport
     dem: DemSettings = field(default_factory=DemSettings)
+    contacts: ContactHistory | None = None
 
 
 @dataclass(frozen=True)
@@ -240,6 +315,7 @@ class ProgressEvent:
     unbalanced_force_ratio: float
     max_overlap_ratio: float
     lid_height: float
+    gravity_factor: float = 1.0
 
 
 # ------------------------------------------------------------------ generation
@@ -284,81 +360,176 @@ def generate(
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     R, H = spec.container_radius, spec.container_height
+    fines = None
     if grains is None:
         d, frac = spec.grading.draw(spec.solid_volume, rng)
+        phases = growth_phases(0.5 * d)
+        if len(phases) > 1:  # skeleton grains first, then the fines
+            order = np.concatenate([np.nonzero(phases[0])[0], np.nonzero(phases[1])[0]])
+            d, frac = d[order], frac[order]
+            n_skeleton = int(phases[0].sum())
+            fines = (0.5 * d[n_skeleton:], frac[n_skeleton:])
+            d, frac = d[:n_skeleton], frac[:n_skeleton]
         r_final = 0.5 * d
-        x, scale = _place_scaled(r_final, R, H, pk.initial_radius_scale, pk.placement_retry_factor, rng)
+        x, lid_height = _place_for_deposition(r_final, R, H, rng)
+        scale = 1.0
     else:
         x, r_final, frac = (np.asarray(a) for a in grains)
-        _check_grains_inside(x, r_final, R, H, pk.max_overlap_ratio)
+        # with the servo the lid follows the grains: a settled sample may stand above
+        # the nominal container height
+        _check_grains_inside(x, r_final, R, None if pk.lid_servo else H, pk.max_overlap_ratio)
         scale = 1.0
-    state = ParticleState.from_arrays(x, r_final * scale, spec.density,
-                                      friction=pk.expansion_friction, fraction=frac)
-    walls = WallSet.container(spec.container_diameter, H, friction=pk.expansion_friction)
+        lid_height = H if not pk.lid_servo else max(H, measure.sample_height(x, r_final))
+    state = ParticleState.from_arrays(x, r_final, spec.density,
+                                      friction=pk.deposition_friction, fraction=frac)
+    walls = WallSet.container(spec.container_diameter, lid_height, friction=pk.deposition_friction)
     model = LinearContactModel(effective_modulus=dem.effective_modulus,
                                stiffness_ratio=dem.stiffness_ratio)
-    engine = DEMEngine(state, walls, model, dt=pk.timestep_factor * dem.timestep,
-                       local_damping=pk.local_damping)
-    runner = _Runner(engine, dem.timestep, progress)
+    engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
+    runner = _Runner(engine, dem.timestep, pk, progress)
 
-    # radius expansion, gravity off
-    engine.gravity[:] = 0.0
-    eps = pk.growth_overlap_ratio / (1.0 + r_final.max() / r_final.min())
-    current = scale
-    while current < 1.0:
-        current = min(1.0, current * (1.0 + eps))
-        _set_radius(engine, r_final * current)
-        done = 0
-        while done < pk.stage_steps:
-            k = min(STAGE_CHECK_STEPS, pk.stage_steps - done)
-            runner.run(k)
-            done += k
-            if measure.max_overlap_ratio(engine) <= pk.max_overlap_ratio:
-                break
+    if grains is None:
+        # 1. the skeleton (all but the finest size group) is deposited under raised
+        #    gravity at the settling friction, from a loose placement in a tall container
+        engine.gravity[:] = pk.settling_gravity_factor * np.asarray(GRAVITY_M_S2)
+        runner.choose_timestep()
+        runner.settle("deposition", limit=pk.deposition_steps, gravity_factor=pk.settling_gravity_factor,
+                      tol=pk.deposition_unbalanced_force_tol)
+        top = measure.sample_height(state.x, state.radius)
+        if pk.lid_servo or top <= H:
+            _set_lid(engine, top if pk.lid_servo else H)
         else:
-            if pk.lid_servo:  # jammed: the container grows with the grains
-                _scale_lid(engine, 1.0 + eps)
-        runner.report("growth", current)
+            raise SpecimenError(
+                f"sample.porosity = {spec.porosity:g}: the deposited skeleton stands "
+                f"{top * 1e3:.2f} mm high, above the container ({H * 1e3:.2f} mm) - the target "
+                f"is denser than this grading packs; raise sample.porosity or set "
+                f"sample.packing.lid_servo = true"
+            )
+    if fines is not None:
+        # 2. the fines are placed in the voids of the skeleton at reduced radii and
+        #    grown there (gravity off, friction expansion_friction)
+        engine.gravity[:] = 0.0
+        state.v[:] = 0.0
+        state.omega[:] = 0.0
+        _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
+        r_fines, frac_fines = fines
+        height = engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]
+        xf, scale = _place_scaled(r_fines, R, height, pk.initial_radius_scale,
+                                  pk.placement_retry_factor, rng, fixed=(state.x, state.radius))
+        engine.add_grains(ParticleState.from_arrays(xf, r_fines * scale, spec.density,
+                                                    friction=pk.expansion_friction,
+                                                    fraction=frac_fines))
+        growing = np.zeros(state.n, dtype=bool)
+        growing[r_final.size:] = True
+        r_final = np.concatenate([r_final, r_fines])
+        runner.choose_timestep()
+        _grow(runner, r_final, growing, pk)
     growth_steps = engine.steps
 
-    # settling, gravity on, the run's friction
-    engine.gravity[:] = GRAVITY_M_S2
-    state.friction[:] = dem.friction
-    for w in walls.planes + walls.cylinders:
-        w.friction = dem.wall_friction
-    converged = runner.settle(pk, "settling", limit=pk.max_steps)
+    # with the servo the sample settles with a free top: the lid is lifted clear of
+    # it (released growth stress and all), and set on the settled surface at the end
+    if pk.lid_servo:
+        _set_lid(engine, measure.sample_height(state.x, state.radius) + LID_CLEARANCE_DIAMETERS
+                 * 2.0 * float(state.radius.max()))
+
+    # 3. settling at the run's friction: gravity raised, brought back to g in stages
+    #    (each ended at the stage tolerance), then cycled under g to equilibrium
+    _set_friction(engine, dem.friction, dem.wall_friction)
+    factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
+    for factor in factors:
+        engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
+        runner.choose_timestep()
+        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
     packing_dt = engine.dt
     engine.dt = dem.timestep
-    converged = runner.settle(pk, "final", limit=pk.max_steps, minimum=pk.final_steps) and converged
+    if pk.lid_servo:
+        _set_lid(engine, measure.sample_height(state.x, state.radius))
+    # at rest: a grain rolling freely on a flat (no unbalanced force, so neither the
+    # force criterion nor local damping sees it) is stopped; the final cycles at the
+    # run's step then check that the calmed packing is in equilibrium
+    state.v[:] = 0.0
+    state.omega[:] = 0.0
+    converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps)
     lid_removed = False
     if pk.remove_lid:
         engine.remove_wall("lid")
         lid_removed = True
-        converged = runner.settle(pk, "lid", limit=pk.max_steps, minimum=pk.final_steps)
+        converged = runner.settle("lid", limit=pk.max_steps, minimum=pk.final_steps)
+    max_speed = _max_speed(state)
+    state.v[:] = 0.0  # at rest (a freely rolling grain has no unbalanced force)
+    state.omega[:] = 0.0
     state.x_ref[:] = state.x
     report = _report(engine, spec, growth_steps, time.perf_counter() - t0, scale, packing_dt,
-                     lid_removed, converged)
-    return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem)
+                     lid_removed, converged, max_speed)
+    return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem,
+                    contacts=ContactHistory.capture(engine))
 
 
 def make_engine(specimen: Specimen, *, dt: float | None = None, local_damping: float = 0.0,
                 **kwargs) -> DEMEngine:
-    """A :class:`DEMEngine` on the specimen's grains and walls with its DEM settings."""
+    """A :class:`DEMEngine` on the specimen's grains and walls with its DEM settings and
+    contact histories."""
     d = specimen.dem
     model = LinearContactModel(effective_modulus=d.effective_modulus, stiffness_ratio=d.stiffness_ratio)
-    return DEMEngine(specimen.state, specimen.walls, model, dt=dt or d.timestep,
-                     local_damping=local_damping, **kwargs)
+    engine = DEMEngine(specimen.state, specimen.walls, model, dt=dt or d.timestep,
+                       local_damping=local_damping, **kwargs)
+    if specimen.contacts is not None:
+        specimen.contacts.apply(engine)
+    return engine
 
 
 # ------------------------------------------------------------------ helpers
-class _Runner:
-    """Runs the engine, lowering the packing step when the engine refuses it."""
+def growth_phases(radius: np.ndarray) -> list[np.ndarray]:
+    """Masks of the grains grown in each radius-expansion phase: the skeleton (all
+    size groups but the finest), then the finest group; one phase for a single group.
 
-    def __init__(self, engine: DEMEngine, run_dt: float, progress):
+    Growing the skeleton first lets it push the small fines out of the gaps between
+    skeleton grains; grown together, fines caught in a ring of coarse grains against
+    the wall of a narrow tube lock in hoop forces thousands of times the sample weight
+    (measured on the test model: 1254 N on the wall for a 0.21 N sample).
+    """
+    groups = size_groups(radius)
+    if len(groups) == 1:
+        return [np.ones(radius.size, dtype=bool)]
+    fines = np.zeros(radius.size, dtype=bool)
+    fines[groups[-1]] = True
+    return [~fines, fines]
+
+
+def growth_step(radius: np.ndarray, growing: np.ndarray, overlap_ratio: float) -> float:
+    """Growth factor eps of one stage (radii x (1 + eps)) so that it creates an overlap
+    of at most ``overlap_ratio`` x the smaller radius: between two growing grains
+    eps (r_i + r_j) / min(r_i, r_j), between a growing and a fixed-size grain
+    eps r_i / r_j."""
+    rg = radius[growing]
+    worst = 1.0 + rg.max() / rg.min()
+    if not growing.all():
+        worst = max(worst, rg.max() / radius[~growing].min())
+    return overlap_ratio / worst
+
+
+def settling_gravity_factors(factor: float, stages: int) -> list[float]:
+    """Gravity multiples of the settling stages: ``factor``, then geometric steps to 1."""
+    if factor <= 1.0:
+        return [1.0]
+    return [factor ** (1.0 - k / stages) for k in range(stages)] + [1.0]
+
+
+class _Runner:
+    """Runs the engine at the packing step and checks equilibrium."""
+
+    def __init__(self, engine: DEMEngine, run_dt: float, pk, progress):
         self.engine = engine
         self.run_dt = run_dt
+        self.pk = pk
         self.progress = progress
         self.scale = 1.0
+
+    def choose_timestep(self) -> None:
+        """Packing step: ``timestep_safety`` x critical, within [run, factor x run]."""
+        e, pk = self.engine, self.pk
+        critical = e.critical_timestep().critical
+        e.dt = max(self.run_dt, min(pk.timestep_factor * self.run_dt, pk.timestep_safety * critical))
 
     def run(self, nsteps: int) -> None:
         e = self.engine
@@ -370,7 +541,7 @@ class _Runner:
                 critical = e.critical_timestep().critical
                 if e.dt <= self.run_dt:
                     raise SpecimenError(f"dem.timestep: {exc}") from exc
-                e.dt = max(self.run_dt, min(0.5 * e.dt, CRITICAL_STEP_SAFETY * critical))
+                e.dt = max(self.run_dt, min(0.5 * e.dt, self.pk.timestep_safety * critical))
 
     def report(self, stage: str, scale: float) -> None:
         self.scale = scale
@@ -379,28 +550,42 @@ class _Runner:
             self.progress(ProgressEvent(stage, e.steps, scale, e.unbalanced_force_ratio(),
                                         measure.max_overlap_ratio(e), e.walls["lid"].point[2]))
 
-    def settle(self, pk, stage: str, *, limit: int, minimum: int = 0) -> bool:
+    def settle(self, stage: str, *, limit: int, minimum: int = 0, gravity_factor: float = 1.0,
+               tol: float | None = None) -> bool:
         """Cycle until equilibrium (after at least ``minimum`` steps); False at ``limit``.
 
         Equilibrium: the unbalanced-force ratio of every fraction below
-        ``unbalanced_force_tol`` and the largest overlap below ``max_overlap_ratio``.
-        With ``lid_servo`` the lid is raised while the overlaps are too large.
+        ``unbalanced_force_tol`` and (under plain gravity) the largest overlap below
+        ``max_overlap_ratio``. With ``lid_servo`` the lid is raised while the overlaps
+        are too large.
         """
-        e = self.engine
+        e, pk = self.engine, self.pk
         start = e.steps
+        check_overlap = gravity_factor == 1.0
         while e.steps - start < limit:
             self.run(pk.check_interval)
             ratio = float(np.max(measure.unbalanced_force_ratio_by_fraction(e)))
             overlap = measure.max_overlap_ratio(e)
             if self.progress is not None:
                 self.progress(ProgressEvent(stage, e.steps, self.scale, ratio, overlap,
-                                            e.walls["lid"].point[2]))
-            if overlap >= pk.max_overlap_ratio and pk.lid_servo:
-                _raise_lid(e)
-            if (e.steps - start >= minimum and ratio < pk.unbalanced_force_tol
-                    and overlap < pk.max_overlap_ratio):
+                                            e.walls["lid"].point[2], gravity_factor))
+            overlap_ok = overlap < pk.max_overlap_ratio or not check_overlap
+            if e.steps - start >= minimum and ratio < (tol or pk.unbalanced_force_tol) and overlap_ok:
                 return True
         return False
+
+
+def _set_friction(engine: DEMEngine, grains: float, walls: float) -> None:
+    """Grain-grain and grain-wall friction coefficients [-]."""
+    engine.state.friction[:] = grains
+    for w in engine.walls.planes + engine.walls.cylinders:
+        w.friction = walls
+
+
+def _set_lid(engine: DEMEngine, height: float) -> None:
+    """Put the lid at ``height`` [m] above the bottom."""
+    lid, bottom = engine.walls["lid"], engine.walls["bottom"].point[2]
+    lid.point = (lid.point[0], lid.point[1], bottom + height)
 
 
 def _scale_lid(engine: DEMEngine, factor: float) -> None:
@@ -419,6 +604,35 @@ def _raise_lid(engine: DEMEngine) -> None:
         lid.point = (lid.point[0], lid.point[1], lid.point[2] + dz)
 
 
+def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> None:
+    """Radius expansion of the ``growing`` grains to ``r_final`` [m] (the others keep
+    their size): stages of (1 + eps) (:func:`growth_step`), each cycled until the
+    overlaps are below the bound (at most ``stage_steps``); when they stay above it
+    (jammed) and ``lid_servo`` is on, the container height grows with the solid volume."""
+    engine = runner.engine
+    state = engine.state
+    current = float(np.min(state.radius[growing] / r_final[growing])) if growing.any() else 1.0
+    eps = growth_step(r_final, growing, pk.growth_overlap_ratio)
+    while current < 1.0:
+        current = min(1.0, current * (1.0 + eps))
+        before = float(np.sum(state.radius**3))
+        radius = state.radius.copy()
+        radius[growing] = r_final[growing] * current
+        _set_radius(engine, radius)
+        growth = float(np.sum(state.radius**3)) / before  # solid volume ratio
+        done = 0
+        while done < pk.stage_steps:
+            k = min(STAGE_CHECK_STEPS, pk.stage_steps - done)
+            runner.run(k)
+            done += k
+            if measure.max_overlap_ratio(engine) <= pk.max_overlap_ratio:
+                break
+        else:
+            if pk.lid_servo:  # jammed: the container grows with the solid volume
+                _scale_lid(engine, growth)
+        runner.report("growth", current)
+
+
 def _set_radius(engine: DEMEngine, radius: np.ndarray) -> None:
     """Change the radii [m] between runs (the list and the masses are rebuilt)."""
     engine.state.radius[:] = radius
@@ -426,10 +640,28 @@ def _set_radius(engine: DEMEngine, radius: np.ndarray) -> None:
     engine.rebuild()
 
 
-def _place_scaled(r_final, R, H, scale, retry, rng):
-    """Placement at the largest radius scale (from ``scale`` down) that fits."""
+def _place_for_deposition(radius, R, H, rng):
+    """Loose placement of grains at full size for deposition: in a container taller
+    than H by the target solid fraction / ``DEPOSITION_SOLID_FRACTION`` (and taller
+    still while they do not fit). Returns (centres [m], container height [m])."""
+    solid = (4.0 / 3.0) * math.pi * float(np.sum(radius**3))
+    height = max(H, solid / (DEPOSITION_SOLID_FRACTION * math.pi * R * R), 4.0 * float(radius.max()))
     for _ in range(MAX_PLACEMENT_TRIES):
-        x = place(r_final * scale, R, H, rng)
+        x = place(radius, R, height, rng)
+        if x is not None:
+            return x, height
+        height *= DEPOSITION_HEIGHT_RETRY
+    raise SpecimenError("sample.grading: the grains could not be placed for deposition")
+
+
+def _place_scaled(r_final, R, H, scale, retry, rng, fixed=None):
+    """Placement at the largest radius scale (from ``scale`` down) that fits, among
+    the ``fixed`` (centres, radii) grains if given."""
+    for _ in range(MAX_PLACEMENT_TRIES):
+        if fixed is None:
+            x = place(r_final * scale, R, H, rng)
+        else:
+            x = place_among(r_final * scale, fixed[0], fixed[1], R, H, rng)
         if x is not None:
             return x, scale
         scale *= retry
@@ -445,12 +677,13 @@ def _check_grains_inside(x, radius, R, H, overlap_ratio) -> None:
     if out:
         raise SpecimenError(
             f"sample.grains: {out} grain(s) not wholly inside the container "
-            f"(radius {R:g} m, height {H:g} m, wall overlap up to "
+            f"(radius {R:g} m, height {'open' if H is None else f'{H:g} m'}, wall overlap up to "
             f"sample.packing.max_overlap_ratio = {overlap_ratio:g} x the radius)"
         )
 
 
-def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, converged):
+def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, converged,
+            max_speed):
     s = engine.state
     R = spec.container_radius
     names = spec.grading.names
@@ -484,7 +717,17 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
         initial_radius_scale=float(scale), packing_timestep=float(packing_dt),
         final_timestep=float(engine.dt), threads=int(numba.get_num_threads()),
         lid_removed=lid_removed, converged=bool(converged), note=note,
+        max_speed=max_speed,
     )
+
+
+def _max_speed(state: ParticleState) -> float:
+    """max over grains of |v| and |omega| r [m s-1]."""
+    if state.n == 0:
+        return 0.0
+    v = np.linalg.norm(state.v, axis=1)
+    w = np.linalg.norm(state.omega, axis=1) * state.radius
+    return float(max(v.max(), w.max()))
 
 
 def _human_time(seconds: float) -> str:

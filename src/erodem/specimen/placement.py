@@ -62,6 +62,28 @@ def place(radius: np.ndarray, container_radius: float, height: float,
     return x
 
 
+def place_among(radius: np.ndarray, x_fixed: np.ndarray, r_fixed: np.ndarray,
+                container_radius: float, height: float,
+                rng: np.random.Generator) -> np.ndarray | None:
+    """Centres [m] of new grains of ``radius`` [m] placed without overlap in the space
+    that fixed grains (centres ``x_fixed``, radii ``r_fixed``) leave in the cylinder,
+    e.g. fines in the voids of a grown skeleton; ``None`` when they do not fit."""
+    n0 = r_fixed.size
+    r_all = np.concatenate([r_fixed, radius])
+    x = np.concatenate([x_fixed, np.full((radius.size, 3), np.nan)])
+    placed = np.arange(n0, dtype=np.int64)
+    for group in size_groups(radius):
+        group = group + n0
+        if group.size <= RSA_MAX_GRAINS:
+            ok = _place_rsa(group, r_all, x, placed, container_radius, height, rng)
+        else:
+            ok = _place_lattice(group, r_all, x, placed, container_radius, height, rng)
+        if not ok:
+            return None
+        placed = np.concatenate([placed, group])
+    return x[n0:]
+
+
 def _random_in_cylinder(m, r, container_radius, height, rng):
     """``m`` uniform random centres for a grain of radius r inside the cylinder."""
     rho = (container_radius - r) * np.sqrt(rng.random(m))

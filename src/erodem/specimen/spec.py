@@ -35,6 +35,26 @@ DEFAULT_GROWTH_OVERLAP_RATIO = 0.05
 DEFAULT_POROSITY = 0.35
 #: radii at placement, as a fraction of the final radii (retried smaller if needed)
 DEFAULT_INITIAL_RADIUS_SCALE = 0.8
+#: packing step as a fraction of the critical step (a common choice for the centred
+#: difference scheme with local damping: 0.2-0.5, e.g. Itasca's PFC manual; 0.3 keeps
+#: margin for new contacts between checks)
+DEFAULT_TIMESTEP_SAFETY = 0.3
+#: gravity x this at the start of settling (docs/specimen.md: settling to 1e-4 takes
+#: ~sqrt(factor) fewer steps; measured 9x fewer on the small test specimen with 100)
+DEFAULT_SETTLING_GRAVITY_FACTOR = 10.0
+#: geometric unloading stages from the raised gravity back to g (measured: 4 stages
+#: settle in 0.45x the steps of a one-step release, whose sudden unloading makes the
+#: over-stressed shear springs slip)
+DEFAULT_UNLOADING_STAGES = 2
+#: unbalanced-force ratio that ends the skeleton deposition (a rough rest is enough:
+#: the fines are grown and the whole sample settled after it)
+DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL = 1.0e-2
+#: most steps of the skeleton deposition (measured on the small test specimen: a
+#: budget of 50k left the skeleton still falling, at a ratio of 0.5)
+DEFAULT_DEPOSITION_STEPS = 200_000
+#: skeleton deposition friction (measured on the small test specimen: 0.1 settles in
+#: 200k steps to 5e-3 where 0 still slides at 1e-1, and packs as dense, n 0.411 vs 0.419)
+DEFAULT_DEPOSITION_FRICTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -94,8 +114,30 @@ class PackingParameters:
     local_damping : float
         Cundall local damping alpha during packing, in [0, 1).
     timestep_factor : float
-        Packing step = factor x the run's step (>= 1; halved automatically when
-        the engine finds it above the critical step). The last cycles use the run's step.
+        Largest packing step / the run's step (>= 1). The packing step is
+        ``timestep_safety`` x the critical step, within [run step, factor x run step],
+        re-chosen at each stage and halved when the engine finds it above critical.
+        The last cycles use the run's own step.
+    timestep_safety : float
+        Packing step / critical step, in (0, 1).
+    settling_gravity_factor : float
+        Settling starts under this x g (>= 1; 1 = plain gravity), then gravity is
+        brought back to g in ``unloading_stages`` geometric stages, each cycled to
+        equilibrium. A linear-elastic frictional packing stable under k g is stable
+        under g, but its gravity-driven motions (grains rolling into pockets) are
+        sqrt(k) times faster. Overlaps are checked only at g.
+    unloading_stages : int
+        Stages of the return from ``settling_gravity_factor`` x g to g.
+    deposition_friction : float
+        Grain and wall friction while the skeleton (all but the finest size group)
+        is deposited under raised gravity (0: the densest skeleton gravity gives;
+        the run's friction: a loose one). The fines are then grown in its voids and
+        the whole sample settled at the run's friction.
+    deposition_steps : int
+        Most steps of the skeleton deposition.
+    deposition_unbalanced_force_tol : float
+        Unbalanced-force ratio that ends the skeleton deposition (it only has to
+        come to rest roughly before the fines are placed in its voids).
     unbalanced_force_tol : float
         Equilibrium: mean |sum f| / mean contact force below this.
     max_overlap_ratio : float
@@ -109,12 +151,13 @@ class PackingParameters:
     porosity_bands : int
         Number of height bands of the porosity profile.
     lid_servo : bool
-        While the largest overlap exceeds ``max_overlap_ratio`` after growth, raise the
-        lid by its largest grain overlap at each check, so that the locked-in stress
-        of a target denser than the grading can pack is released (the sample then
-        ends taller and looser than the target; the report says by how much). With
-        ``false`` the lid stays at the container height and the porosity target is
-        honoured with whatever overlaps that takes.
+        Let the lid follow the grains: during growth it rises with them when they
+        jam against it, during settling it is lifted clear of the sample (a free top
+        surface, so no stress is locked in against it), and at the end it is set on
+        the settled surface, touching without load. A target denser than the grading
+        can pack then ends taller and looser than the target (the report says by how
+        much). With ``false`` the lid stays at the container height and the porosity
+        target is honoured with whatever locked-in stress that takes.
     remove_lid : bool
         Remove the lid after packing and settle again.
     placement_retry_factor : float
@@ -126,7 +169,13 @@ class PackingParameters:
     stage_steps: int = 2000
     expansion_friction: float = 0.0
     local_damping: float = PACKING_LOCAL_DAMPING
-    timestep_factor: float = 2.0
+    timestep_factor: float = 50.0
+    timestep_safety: float = DEFAULT_TIMESTEP_SAFETY
+    settling_gravity_factor: float = DEFAULT_SETTLING_GRAVITY_FACTOR
+    unloading_stages: int = DEFAULT_UNLOADING_STAGES
+    deposition_friction: float = DEFAULT_DEPOSITION_FRICTION
+    deposition_unbalanced_force_tol: float = DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL
+    deposition_steps: int = DEFAULT_DEPOSITION_STEPS
     unbalanced_force_tol: float = DEFAULT_UNBALANCED_FORCE_TOL
     max_overlap_ratio: float = DEFAULT_MAX_OVERLAP_RATIO
     check_interval: int = 500
@@ -144,11 +193,18 @@ class PackingParameters:
         _open_unit(self.placement_retry_factor, f"{field}.placement_retry_factor")
         _positive(self.unbalanced_force_tol, f"{field}.unbalanced_force_tol", "")
         _non_negative(self.expansion_friction, f"{field}.expansion_friction")
+        _non_negative(self.deposition_friction, f"{field}.deposition_friction")
+        _positive(self.deposition_unbalanced_force_tol, f"{field}.deposition_unbalanced_force_tol", "")
         if not 0.0 <= self.local_damping < 1.0:
             raise SpecimenError(f"{field}.local_damping = {self.local_damping!r}: allowed range is [0, 1)")
         if not self.timestep_factor >= 1.0:
             raise SpecimenError(f"{field}.timestep_factor = {self.timestep_factor!r}: must be >= 1")
-        for name in ("stage_steps", "check_interval", "max_steps", "final_steps", "porosity_bands"):
+        _open_unit(self.timestep_safety, f"{field}.timestep_safety")
+        if not self.settling_gravity_factor >= 1.0:
+            raise SpecimenError(f"{field}.settling_gravity_factor = {self.settling_gravity_factor!r}: "
+                                f"must be >= 1 (1 = settle under plain gravity)")
+        for name in ("stage_steps", "check_interval", "max_steps", "final_steps", "porosity_bands",
+                     "unloading_stages", "deposition_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SpecimenError(f"{field}.{name} = {value!r}: must be an integer >= 1")
@@ -296,7 +352,10 @@ class SampleSpec:
             density=float(d["density_kg_m3"]),
             porosity=float(d["porosity"]),
             seed=int(d["seed"]),
-            packing=PackingParameters(**d["packing"]),
+            # a sample file written by another version may name parameters this one
+            # does not have (they only record how the sample was made): skip them
+            packing=PackingParameters(**{k: v for k, v in d["packing"].items()
+                                         if k in _PACKING_FIELDS}),
             name=str(d.get("name", "")),
         )
 
@@ -325,6 +384,9 @@ def _non_negative(value, name: str) -> None:
 def _open_unit(value, name: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
         raise SpecimenError(f"{name} = {value!r}: allowed range is (0, 1), exclusive")
+
+
+_PACKING_FIELDS = frozenset(f.name for f in dataclasses.fields(PackingParameters))
 
 
 def _from_table(cls, table: Mapping, field: str):
