@@ -6,7 +6,10 @@ Packs the test model (Ø 20 x 40 mm, n0 = 0.35, 7.5 + 0.75 mm 4:1 by mass) and, 
 counts, porosity and the equilibrium figures. Timing includes placement and all
 cycling, not the first Numba compilation (a tiny specimen is packed first).
 
-usage: python benchmarks/pack_time.py [--prototype] [--threads 2] [--seed 1] [-o DIR]
+Each gravity stage gets ``--max-steps`` (default 150k, as examples/test-model.toml).
+
+usage: python benchmarks/pack_time.py [--prototype] [--threads 2] [--seed 1]
+                                      [--max-steps 150000] [-o DIR]
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only-prototype", action="store_true")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--max-steps", type=int, default=150_000, help="budget per settling stage")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
     numba.set_num_threads(args.threads)
@@ -48,7 +52,7 @@ def main(argv=None) -> int:
     if args.prototype or args.only_prototype:
         cases.append(("prototype", prototype_spec))
     for label, make in cases:
-        spec = make(seed=args.seed)
+        spec = make(seed=args.seed, max_steps=args.max_steps)
         t0 = time.perf_counter()
         sp = generate(spec, dem=DemSettings())
         wall = time.perf_counter() - t0
