@@ -11,6 +11,7 @@ from erodem.specimen import (
     Grading,
     PackingParameters,
     SampleSpec,
+    SpecimenError,
     generate,
     make_engine,
 )
@@ -128,3 +129,14 @@ def test_reloaded_specimen_stays_at_rest(small, tmp_path):
     back.contacts = None
     ratio_without, _, _ = _at_rest(back, small.spec.packing.final_steps)
     assert ratio_without > 10 * ratio
+
+
+def test_target_denser_than_the_grading_packs_is_refused_without_the_servo():
+    """lid_servo = false keeps the container height: a deposited skeleton taller than
+    the container (target porosity 0.25 for grains that pack at ~0.41) is refused with
+    a message naming the field."""
+    with pytest.raises(SpecimenError, match=r"sample\.porosity = 0\.25.*lid_servo"):
+        generate(SampleSpec(0.010, 0.010, Grading([Fraction.single(2e-3, 0.8, "coarse"),
+                                                   Fraction.single(1e-3, 0.2, "fine")]),
+                            porosity=0.25, seed=3,
+                            packing=PackingParameters(lid_servo=False, max_steps=1000)))

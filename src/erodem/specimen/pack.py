@@ -64,12 +64,13 @@ BYTES_PER_PAIR = 8 + 8 + 24 + 8 + 8 + 8 + 8
 MEMORY_SAFETY_FACTOR = 3.0
 #: refuse when the estimate exceeds this share of the available memory
 MEMORY_USABLE_FRACTION = 0.8
-#: measured DEM throughput [particle-steps / s / thread] on the development machine
-#: (benchmarks/pack_time.py; about 2.5e6 with 2 threads for the test model)
-THROUGHPUT_PER_THREAD = 1.2e6
-#: steps a specimen typically needs (growth + settling, packing step), measured
-#: with the test model (benchmarks/pack_time.py)
-TYPICAL_PACKING_STEPS = 60_000
+#: measured packing throughput [particle-steps / s / thread] on the development machine
+#: (erodem pack examples/test-model.toml: 7,426 grains x 643,700 steps in 383 s on 2
+#: threads = 1.25e7 per second)
+THROUGHPUT_PER_THREAD = 6.2e6
+#: steps a specimen typically takes (deposition, growth, three gravity stages and the
+#: final cycles at 150k steps each), measured with the test model (643,700)
+TYPICAL_PACKING_STEPS = 650_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
 #: the packing step is reset to this fraction of the critical step when refused
@@ -221,7 +222,7 @@ class PackingReport:
         lines.append(f"  max grain speed  {self.max_speed:.3e} m/s (at the last check; then set to 0)")
         by = ", ".join(f"{k} {v:.2e}" for k, v in self.unbalanced_force_ratio_by_fraction.items())
         lines.append(f"  unbalanced force {self.unbalanced_force_ratio:.3e} (mean ratio; by fraction: {by})")
-        lines.append(f"  steps            {self.steps:,} ({self.growth_steps:,} growth, "
+        lines.append(f"  steps            {self.steps:,} ({self.growth_steps:,} deposition and growth, "
                      f"{self.settle_steps:,} settling); dt {self.packing_timestep:.3g} s packing, "
                      f"{self.final_timestep:.3g} s final")
         lines.append(f"  wall time        {self.wall_time_s:.1f} s on {self.threads} thread(s)")
