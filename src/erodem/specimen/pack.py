@@ -481,13 +481,13 @@ def make_engine(specimen: Specimen, *, dt: float | None = None, local_damping: f
 
 # ------------------------------------------------------------------ helpers
 def growth_phases(radius: np.ndarray) -> list[np.ndarray]:
-    """Masks of the grains grown in each radius-expansion phase: the skeleton (all
-    size groups but the finest), then the finest group; one phase for a single group.
+    """Masks of the skeleton (all size groups but the finest) and of the fines (the
+    finest group); one all-skeleton mask for a single group.
 
-    Growing the skeleton first lets it push the small fines out of the gaps between
-    skeleton grains; grown together, fines caught in a ring of coarse grains against
-    the wall of a narrow tube lock in hoop forces thousands of times the sample weight
-    (measured on the test model: 1254 N on the wall for a 0.21 N sample).
+    The skeleton is deposited first and the fines are grown in its voids: growing
+    all grains together in a narrow tube built rings of coarse grains with fines
+    caught between them and the wall that lock in hoop forces thousands of times the
+    sample weight (measured on the test model: 1254 N on the wall, 0.21 N sample).
     """
     groups = size_groups(radius)
     if len(groups) == 1:

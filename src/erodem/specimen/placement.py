@@ -48,18 +48,7 @@ def place(radius: np.ndarray, container_radius: float, height: float,
           rng: np.random.Generator) -> np.ndarray | None:
     """Centres [m] (n, 3) of non-overlapping grains of ``radius`` [m] in the cylinder,
     or ``None`` when they do not fit (the caller shrinks the radii and retries)."""
-    n = radius.size
-    x = np.full((n, 3), np.nan)
-    placed = np.zeros(0, dtype=np.int64)
-    for group in size_groups(radius):
-        if group.size <= RSA_MAX_GRAINS:
-            ok = _place_rsa(group, radius, x, placed, container_radius, height, rng)
-        else:
-            ok = _place_lattice(group, radius, x, placed, container_radius, height, rng)
-        if not ok:
-            return None
-        placed = np.concatenate([placed, group])
-    return x
+    return place_among(radius, np.zeros((0, 3)), np.zeros(0), container_radius, height, rng)
 
 
 def place_among(radius: np.ndarray, x_fixed: np.ndarray, r_fixed: np.ndarray,
