@@ -130,16 +130,3 @@ def unbalanced_force_ratio_by_fraction(engine) -> np.ndarray:
         elif not sel.any():
             out[k] = 0.0
     return out
-
-
-def wall_max_overlap(engine, name: str) -> float:
-    """Largest overlap [m] of a grain with the named plane wall (0 when none)."""
-    s = engine.state
-    for k, w in enumerate(engine.walls.planes):
-        if w.name == name:
-            fn = engine.plane_fn[k]
-            if not np.any(fn > 0.0):
-                return 0.0
-            kn = wall_normal_stiffness(engine.model, s.radius, engine.kn_grain)
-            return float((fn / kn).max())
-    raise KeyError(name)

@@ -73,10 +73,6 @@ THROUGHPUT_PER_THREAD = 6.2e6
 TYPICAL_PACKING_STEPS = 650_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
-#: the packing step is reset to this fraction of the critical step when refused
-CRITICAL_STEP_SAFETY = 0.5
-#: the lid is raised by this factor x its largest grain overlap per check (servo)
-LID_RAISE_GAIN = 1.0
 #: with the servo, the lid is lifted this many largest-grain diameters above the
 #: sample while it settles (a free top surface)
 LID_CLEARANCE_DIAMETERS = 1.0
@@ -557,8 +553,7 @@ class _Runner:
 
         Equilibrium: the unbalanced-force ratio of every fraction below
         ``unbalanced_force_tol`` and (under plain gravity) the largest overlap below
-        ``max_overlap_ratio``. With ``lid_servo`` the lid is raised while the overlaps
-        are too large.
+        ``max_overlap_ratio``.
         """
         e, pk = self.engine, self.pk
         start = e.steps
@@ -591,18 +586,7 @@ def _set_lid(engine: DEMEngine, height: float) -> None:
 
 def _scale_lid(engine: DEMEngine, factor: float) -> None:
     """Move the lid to ``factor`` x its height above the bottom [m]."""
-    lid, bottom = engine.walls["lid"], engine.walls["bottom"].point[2]
-    lid.point = (lid.point[0], lid.point[1], bottom + factor * (lid.point[2] - bottom))
-
-
-def _raise_lid(engine: DEMEngine) -> None:
-    """Move the lid up by LID_RAISE_GAIN x its largest grain overlap [m]."""
-    lid = engine.walls["lid"]
-    if not lid.active:
-        return
-    dz = LID_RAISE_GAIN * measure.wall_max_overlap(engine, "lid")
-    if dz > 0.0:
-        lid.point = (lid.point[0], lid.point[1], lid.point[2] + dz)
+    _set_lid(engine, factor * (engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]))
 
 
 def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> None:
