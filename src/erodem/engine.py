@@ -266,6 +266,12 @@ class DEMEngine:
         self.neighbors = VerletList(self.state.x, self.state.radius, self.skin, self.neighbors)
         self.n_rebuilds += 1
 
+    def set_contact_model(self, model) -> None:
+        """Use another contact model from the next step on (e.g. a softer one while a
+        specimen is packed); the shear-spring histories are kept as they are."""
+        self.model = model
+        self._params = model.kernel_params()
+
     # ---------------------------------------------------------- time step
     def critical_timestep(self) -> TimestepEstimate:
         """Critical step of the current contacts [s].

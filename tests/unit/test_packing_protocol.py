@@ -1,6 +1,7 @@
 """Pieces of the packing protocol: gravity stages, growth step, growth phases, and the
 contact-history transfer between engines (docs/specimen.md)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,11 +12,21 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine
 from erodem.specimen.pack import (
     ContactHistory,
+    fines_sifted,
     growth_phases,
     growth_step,
     settling_gravity_factors,
+    stiffening_factors,
 )
-from erodem.specimen.placement import place, place_among
+from erodem.specimen.placement import (
+    SIFTED_SITE_FILL,
+    TIGHTEST_CONSTRICTION_RATIO,
+    fines_pass_skeleton,
+    place,
+    place_among,
+)
+from erodem.specimen.grading import SpecimenError
+from erodem.specimen.spec import PackingParameters
 from erodem.state import ParticleState
 
 
@@ -23,6 +34,24 @@ def test_settling_gravity_factors_are_geometric_down_to_one():
     f = settling_gravity_factors(10.0, 2)
     assert f == pytest.approx([10.0, math.sqrt(10.0), 1.0], rel=1e-15)
     assert settling_gravity_factors(1.0, 4) == [1.0]
+
+
+def test_stiffening_factors_are_geometric_up_to_one():
+    assert stiffening_factors(0.01, 2) == pytest.approx([0.1, 1.0], rel=1e-14)
+    assert stiffening_factors(0.001, 3) == pytest.approx([0.01, 0.1, 1.0], rel=1e-14)
+    assert stiffening_factors(1.0, 2) == [1.0]
+
+
+def test_softer_contact_model_lengthens_the_critical_step():
+    # deformability method: k_n = E* pi r^2 / L, so the critical step sqrt(m / k)
+    # scales with 1 / sqrt(E*): a hundredth of the stiffness, ten times the step
+    engine = _pressed_engine()
+    stiff = engine.critical_timestep().critical
+    model = engine.model
+    engine.set_contact_model(dataclasses.replace(model, effective_modulus=0.01 * model.effective_modulus))
+    assert engine.critical_timestep().critical == pytest.approx(10.0 * stiff, rel=1e-12)
+    engine.set_contact_model(model)
+    assert engine.critical_timestep().critical == pytest.approx(stiff, rel=1e-15)
 
 
 def test_growth_step_bounds_the_created_overlap():
@@ -53,6 +82,42 @@ def test_place_among_keeps_clear_of_fixed_grains():
     d = np.linalg.norm(xf[:, None, :] - xc[None, :, :], axis=2)
     assert np.all(d >= rf[:, None] + rc[None, :])
     assert np.all(np.hypot(xf[:, 0], xf[:, 1]) + rf <= 5e-3)
+
+
+def test_tightest_constriction_of_three_touching_spheres():
+    # the circle inscribed between three touching spheres of diameter D: its centre is
+    # D / sqrt(3) from each sphere centre, so its diameter is 2 (D / sqrt(3) - D / 2)
+    D = 7.5e-3
+    assert TIGHTEST_CONSTRICTION_RATIO * D == pytest.approx(2.0 * (D / math.sqrt(3.0) - D / 2.0),
+                                                            rel=1e-14)
+    assert TIGHTEST_CONSTRICTION_RATIO == pytest.approx(0.1547, abs=1e-4)
+    assert fines_pass_skeleton(0.75e-3, 7.5e-3)  # the reference soil: d / D = 0.1
+    assert not fines_pass_skeleton(1.0e-3, 2.0e-3)  # d / D = 0.5: the skeleton holds them
+    assert not fines_pass_skeleton(0.16 * D, D)
+    assert fines_sifted("auto", np.array([0.375e-3]), np.array([3.75e-3]))
+    assert not fines_sifted("auto", np.array([0.5e-3]), np.array([1.0e-3]))
+    assert fines_sifted("sifted", np.array([0.5e-3]), np.array([1.0e-3]))
+    assert not fines_sifted("uniform", np.array([0.375e-3]), np.array([3.75e-3]))
+
+
+def test_sifted_placement_fills_the_voids_from_the_bottom_up():
+    R, H = 5e-3, 10e-3
+    rc = np.full(6, 2e-3)
+    xc = place(rc, R, H, np.random.default_rng(0))
+    rf = np.full(300, 0.2e-3)  # below RSA_MAX_GRAINS: sifted placement still uses the lattice
+    uniform = place_among(rf, xc, rc, R, H, np.random.default_rng(1))
+    sifted = place_among(rf, xc, rc, R, H, np.random.default_rng(1), sifted=True)
+    for xf in (uniform, sifted):  # both clear of the skeleton and inside the wall
+        d = np.linalg.norm(xf[:, None, :] - xc[None, :, :], axis=2)
+        assert np.all(d >= rf[:, None] + rc[None, :])
+        assert np.all(np.hypot(xf[:, 0], xf[:, 1]) + rf <= R)
+        assert np.all(np.linalg.norm(xf[:, None, :] - xf[None, :, :], axis=2)[np.triu_indices(300, 1)]
+                      >= 2 * rf[0])
+    # sifted: the fines take SIFTED_SITE_FILL of the lowest free sites, so they stand
+    # in the lower part of the container, well below the uniform spread
+    assert np.median(sifted[:, 2]) < 0.5 * np.median(uniform[:, 2])
+    assert sifted[:, 2].max() < 0.6 * H
+    assert 0.0 < SIFTED_SITE_FILL < 1.0
 
 
 def _pressed_engine():
@@ -87,3 +152,17 @@ def test_contact_history_transfers_to_a_new_engine():
                       LinearContactModel(effective_modulus=1e8), dt=2e-7)
     flipped.apply(again)
     np.testing.assert_array_equal(again.neighbors.shear, fresh.neighbors.shear)
+
+
+@pytest.mark.parametrize("table, words", [
+    ({"fines_placement": "layered"}, ["sample.packing.fines_placement", "'layered'", "'sifted'"]),
+    ({"fines_placement": 1}, ["sample.packing.fines_placement", "string"]),
+    ({"packing_stiffness_factor": 0.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
+    ({"packing_stiffness_factor": 2.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
+    ({"compaction_steps": 0}, ["sample.packing.compaction_steps", ">= 1"]),
+])
+def test_bad_packing_parameters_name_the_field(table, words):
+    with pytest.raises(SpecimenError) as err:
+        PackingParameters.from_dict(table).validate()
+    for w in words:
+        assert w in str(err.value)

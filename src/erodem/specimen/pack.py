@@ -1,28 +1,25 @@
-r"""Specimen generation: placement at reduced radii, radius expansion, settling.
+r"""Specimen generation: skeleton deposition, fines grown in its voids, settling.
 
 Method (docs/specimen.md):
 
 1. **Grains.** The grain count is set by the target porosity n0,
    V_solid = (1 - n0) pi R^2 H; each fraction gets the grains whose volume is
    closest to its mass share (:meth:`Grading.draw`).
-2. **Placement.** All radii are scaled by s < 1 and the grains are placed without
-   overlap, coarse by random sequential addition, fines on a jittered lattice in the
-   space the coarse grains leave (:mod:`erodem.specimen.placement`); s is lowered
-   until the placement fits.
-3. **Radius expansion** (Itasca's "radius expansion method"): with gravity off and
-   the friction set to ``expansion_friction``, the radii grow by a factor (1 + eps)
-   per stage, eps = ``growth_overlap_ratio`` / (1 + r_max/r_min), so one stage can
-   create an overlap of at most ``growth_overlap_ratio`` x the smaller radius; each
-   stage is cycled with local damping until the overlaps are below
-   ``max_overlap_ratio`` (at most ``stage_steps`` steps). At s = 1 the grains fill the
-   closed container at the target porosity.
-4. **Settling.** Gravity on, the run's friction restored, the lid still on: cycle with
-   local damping until the mean unbalanced-force ratio is below
-   ``unbalanced_force_tol`` and the largest overlap below ``max_overlap_ratio``.
-   Packing may use a step ``timestep_factor`` x the run's (halved if the engine finds it
-   above critical); the last ``final_steps`` cycles use the run's own step and the
-   criteria are checked again there.
-5. Optionally the lid is removed and the sample settled again.
+2. **Skeleton.** All but the finest size group, placed loose at full size in a tall
+   container and deposited under ``settling_gravity_factor`` x g at
+   ``deposition_friction``, then unloaded to g; the lid is set on its top.
+3. **Fines.** Placed at reduced radii in the skeleton's voids - *sifted* (the lowest
+   voids first) when they pass its pore throats, else *uniform* - and grown by radius
+   expansion (:func:`growth_step` bounds the overlap one stage creates). Sifted fines
+   grow and compact frictionless at ``packing_stiffness_factor`` x E* under the raised
+   gravity, the skeleton held still, then unload to g and take the run's stiffness
+   back in stages; uniform fines grow with gravity off.
+4. **Settling.** The run's friction, the lid lifted clear (``lid_servo``): sifted,
+   under g at the run's stiffness; uniform, under gravity stepped down from
+   ``settling_gravity_factor`` x g; each stage to the equilibrium criterion (every
+   fraction's unbalanced-force ratio, the largest overlap).
+5. **At rest.** The lid set on the surface, velocities zeroed, ``final_steps`` at the
+   run's own step and the criterion checked again; optionally the lid removed.
 
 Same seed => bit-identical specimen on the same machine and Numba thread count (the
 placement uses one ``numpy.random.Generator``; the kernels sum in a fixed order).
@@ -30,6 +27,7 @@ placement uses one ``numpy.random.Generator``; the kernels sum in a fixed order)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -44,7 +42,7 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine, TimestepError
 from erodem.specimen import measure
 from erodem.specimen.grading import SpecimenError
-from erodem.specimen.placement import place, place_among, size_groups
+from erodem.specimen.placement import fines_pass_skeleton, place, place_among, size_groups
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 from erodem.units import GRAVITY_M_S2
@@ -76,6 +74,10 @@ STAGE_CHECK_STEPS = 100
 #: with the servo, the lid is lifted this many largest-grain diameters above the
 #: sample while it settles (a free top surface)
 LID_CLEARANCE_DIAMETERS = 1.0
+#: budget of the frictionless fines bed's elastic unloading from the raised gravity
+#: to g, as a share of ``compaction_steps`` (it only has to follow the load down;
+#: a frictionless bed keeps sloshing at a ratio of ~1e-2 and never stops by itself)
+UNLOADING_STEPS_SHARE = 0.25
 #: solid fraction of the loose placement the skeleton is deposited from (random
 #: sequential addition jams near 0.38 in bulk, less in narrow tubes)
 DEPOSITION_SOLID_FRACTION = 0.2
@@ -392,6 +394,13 @@ def generate(
         runner.choose_timestep()
         runner.settle("deposition", limit=pk.deposition_steps, gravity_factor=pk.settling_gravity_factor,
                       tol=pk.deposition_unbalanced_force_tol)
+        if fines is not None and pk.settling_gravity_factor > 1.0:
+            # unloaded to g before the fines go in (a skeleton held with contact
+            # forces of the raised gravity creeps at the run's friction once released)
+            engine.gravity[:] = np.asarray(GRAVITY_M_S2)
+            runner.choose_timestep()
+            runner.settle("deposition", limit=pk.deposition_steps, check_overlap=False,
+                          tol=pk.deposition_unbalanced_force_tol)
         top = measure.sample_height(state.x, state.radius)
         if pk.lid_servo or top <= H:
             _set_lid(engine, top if pk.lid_servo else H)
@@ -402,25 +411,56 @@ def generate(
                 f"is denser than this grading packs; raise sample.porosity or set "
                 f"sample.packing.lid_servo = true"
             )
+    sifted = False
     if fines is not None:
         # 2. the fines are placed in the voids of the skeleton at reduced radii and
-        #    grown there (gravity off, friction expansion_friction)
-        engine.gravity[:] = 0.0
+        #    grown there: spread through the voids, with gravity off at friction
+        #    expansion_friction; or sifted (from the bottom voids up, where gravity
+        #    takes fines the skeleton cannot hold), at the packing stiffness under the
+        #    raised gravity, frictionless, so that they grow and compact into a dense
+        #    bed on the bottom and the skeleton
+        r_fines, frac_fines = fines
+        sifted = fines_sifted(pk.fines_placement, r_fines, state.radius)
         state.v[:] = 0.0
         state.omega[:] = 0.0
-        _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
-        r_fines, frac_fines = fines
+        if sifted:  # the skeleton held still: its weight must not rest on soft fines
+            state.fixed[:] = 1
+            _set_modulus(engine, model, pk.packing_stiffness_factor)
+            engine.gravity[:] = pk.settling_gravity_factor * np.asarray(GRAVITY_M_S2)
+            _set_friction(engine, pk.deposition_friction, pk.deposition_friction)
+            fines_friction = pk.compaction_friction
+        else:
+            engine.gravity[:] = 0.0
+            _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
+            fines_friction = pk.expansion_friction
         height = engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]
         xf, scale = _place_scaled(r_fines, R, height, pk.initial_radius_scale,
-                                  pk.placement_retry_factor, rng, fixed=(state.x, state.radius))
+                                  pk.placement_retry_factor, rng, fixed=(state.x, state.radius),
+                                  sifted=sifted)
         engine.add_grains(ParticleState.from_arrays(xf, r_fines * scale, spec.density,
-                                                    friction=pk.expansion_friction,
-                                                    fraction=frac_fines))
+                                                    friction=fines_friction, fraction=frac_fines))
         growing = np.zeros(state.n, dtype=bool)
         growing[r_final.size:] = True
         r_final = np.concatenate([r_final, r_fines])
         runner.choose_timestep()
         _grow(runner, r_final, growing, pk)
+        if sifted:
+            # the frictionless bed compacts under the raised gravity, unloads
+            # elastically to g, and takes the run's stiffness back in stages (no
+            # friction to lock its contact forces in; a frictionless bed keeps
+            # sloshing at a ratio ~1e-2, so the stages end at their budgets)
+            unloading = max(1, int(UNLOADING_STEPS_SHARE * pk.compaction_steps))
+            stages = [(pk.settling_gravity_factor, pk.packing_stiffness_factor, pk.compaction_steps),
+                      (1.0, pk.packing_stiffness_factor, unloading)]
+            stiffer = stiffening_factors(pk.packing_stiffness_factor, pk.stiffening_stages)
+            stages += [(1.0, f, unloading) for f in stiffer]
+            for gravity, stiffness, limit in stages:
+                engine.gravity[:] = gravity * np.asarray(GRAVITY_M_S2)
+                _set_modulus(engine, model, stiffness)
+                runner.choose_timestep()
+                runner.settle("compaction", limit=limit, gravity_factor=gravity,
+                              tol=pk.deposition_unbalanced_force_tol, check_overlap=False)
+            state.fixed[:] = 0
     growth_steps = engine.steps
 
     # with the servo the sample settles with a free top: the lid is lifted clear of
@@ -429,14 +469,21 @@ def generate(
         _set_lid(engine, measure.sample_height(state.x, state.radius) + LID_CLEARANCE_DIAMETERS
                  * 2.0 * float(state.radius.max()))
 
-    # 3. settling at the run's friction: gravity raised, brought back to g in stages
-    #    (each ended at the stage tolerance), then cycled under g to equilibrium
+    # 3. settling at the run's friction
     _set_friction(engine, dem.friction, dem.wall_friction)
-    factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
-    for factor in factors:
-        engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
+    if sifted:
+        # the compacted bed locks under g at the run's friction and stiffness, the
+        # skeleton free again and resting on it
         runner.choose_timestep()
-        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
+        runner.settle("settling", limit=pk.max_steps)
+    else:
+        # gravity raised, brought back to g in stages (each ended at the stage
+        # tolerance), then cycled under g to equilibrium
+        factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
+        for factor in factors:
+            engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
+            runner.choose_timestep()
+            runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
     packing_dt = engine.dt
     engine.dt = dem.timestep
     if pk.lid_servo:
@@ -493,6 +540,17 @@ def growth_phases(radius: np.ndarray) -> list[np.ndarray]:
     return [~fines, fines]
 
 
+def fines_sifted(placement: str, r_fines: np.ndarray, r_skeleton: np.ndarray) -> bool:
+    """Whether the fines are placed sifted (from the bottom voids up) or spread through
+    the skeleton: ``placement`` "sifted" / "uniform", or "auto": sifted when the largest
+    fine passes the tightest pore throat of the smallest skeleton grains
+    (:func:`~erodem.specimen.placement.fines_pass_skeleton`), since a skeleton that
+    cannot hold its fines lets them sift down under gravity."""
+    if placement != "auto":
+        return placement == "sifted"
+    return fines_pass_skeleton(2.0 * float(r_fines.max()), 2.0 * float(r_skeleton.min()))
+
+
 def growth_step(radius: np.ndarray, growing: np.ndarray, overlap_ratio: float) -> float:
     """Growth factor eps of one stage (radii x (1 + eps)) so that it creates an overlap
     of at most ``overlap_ratio`` x the smaller radius: between two growing grains
@@ -510,6 +568,14 @@ def settling_gravity_factors(factor: float, stages: int) -> list[float]:
     if factor <= 1.0:
         return [1.0]
     return [factor ** (1.0 - k / stages) for k in range(stages)] + [1.0]
+
+
+def stiffening_factors(factor: float, stages: int) -> list[float]:
+    """Stiffness multiples of the stiffening stages: geometric from ``factor`` (after the
+    first step) to 1 in ``stages`` steps."""
+    if factor >= 1.0:
+        return [1.0]
+    return [factor ** (1.0 - k / stages) for k in range(1, stages)] + [1.0]
 
 
 class _Runner:
@@ -548,16 +614,17 @@ class _Runner:
                                         measure.max_overlap_ratio(e), e.walls["lid"].point[2]))
 
     def settle(self, stage: str, *, limit: int, minimum: int = 0, gravity_factor: float = 1.0,
-               tol: float | None = None) -> bool:
+               tol: float | None = None, check_overlap: bool | None = None) -> bool:
         """Cycle until equilibrium (after at least ``minimum`` steps); False at ``limit``.
 
-        Equilibrium: the unbalanced-force ratio of every fraction below
-        ``unbalanced_force_tol`` and (under plain gravity) the largest overlap below
-        ``max_overlap_ratio``.
+        Equilibrium: the unbalanced-force ratio of every fraction below ``tol``
+        (default ``unbalanced_force_tol``) and, if ``check_overlap`` (default: under
+        plain gravity), the largest overlap below ``max_overlap_ratio``.
         """
         e, pk = self.engine, self.pk
         start = e.steps
-        check_overlap = gravity_factor == 1.0
+        if check_overlap is None:
+            check_overlap = gravity_factor == 1.0
         while e.steps - start < limit:
             self.run(pk.check_interval)
             ratio = float(np.max(measure.unbalanced_force_ratio_by_fraction(e)))
@@ -576,6 +643,12 @@ def _set_friction(engine: DEMEngine, grains: float, walls: float) -> None:
     engine.state.friction[:] = grains
     for w in engine.walls.planes + engine.walls.cylinders:
         w.friction = walls
+
+
+def _set_modulus(engine: DEMEngine, model: LinearContactModel, factor: float) -> None:
+    """Contact stiffness: ``factor`` x the run's effective modulus ``model``."""
+    engine.set_contact_model(dataclasses.replace(
+        model, effective_modulus=factor * model.effective_modulus))
 
 
 def _set_lid(engine: DEMEngine, height: float) -> None:
@@ -639,14 +712,14 @@ def _place_for_deposition(radius, R, H, rng):
     raise SpecimenError("sample.grading: the grains could not be placed for deposition")
 
 
-def _place_scaled(r_final, R, H, scale, retry, rng, fixed=None):
+def _place_scaled(r_final, R, H, scale, retry, rng, fixed=None, sifted=False):
     """Placement at the largest radius scale (from ``scale`` down) that fits, among
-    the ``fixed`` (centres, radii) grains if given."""
+    the ``fixed`` (centres, radii) grains if given (``sifted``: from the bottom up)."""
     for _ in range(MAX_PLACEMENT_TRIES):
         if fixed is None:
             x = place(r_final * scale, R, H, rng)
         else:
-            x = place_among(r_final * scale, fixed[0], fixed[1], R, H, rng)
+            x = place_among(r_final * scale, fixed[0], fixed[1], R, H, rng, sifted=sifted)
         if x is not None:
             return x, scale
         scale *= retry

@@ -9,7 +9,9 @@ and placed coarse first:
   group's largest diameter: sites overlapping an already placed (coarser) grain are
   dropped and the needed number of sites is drawn at random from the rest, so the
   fines fill the voids of the coarse skeleton uniformly (as in the peers'
-  ``gen_caseB.py``).
+  ``gen_caseB.py``); or, *sifted*, a random ``fill`` share of the lowest free sites,
+  so the fines fill the voids from the bottom up, where fines that pass the
+  skeleton's constrictions come to rest under gravity (:func:`fines_pass_skeleton`).
 
 All positions in metres; the container is the cylinder rho <= R, 0 <= z <= H.
 """
@@ -35,6 +37,23 @@ LATTICE_JITTER = 0.9
 #: clearance kept between placed grains and from the walls, as a fraction of the
 #: smaller radius (round-off margin)
 PLACEMENT_CLEARANCE = 1.0e-6
+#: the tightest pore throat of a packing of equal spheres of diameter D: the circle
+#: inscribed between three touching spheres, of diameter (2/sqrt(3) - 1) D = 0.155 D
+#: (the constriction of filter design, e.g. Kenney & Lau 1985 / Kovacs 1981)
+TIGHTEST_CONSTRICTION_RATIO = 2.0 / math.sqrt(3.0) - 1.0
+#: sifted placement: share of the lowest free lattice sites taken. Lattice sites full
+#: at final size hold a solid fraction (pi/6) / (0.88)^3 = 0.77 (spacing 1.1 x 0.8 d);
+#: 0.65 of them hold 0.50, below random loose packing (~0.55, Onoda & Liniger 1990),
+#: so the fines can grow in place without jamming
+SIFTED_SITE_FILL = 0.65
+
+
+def fines_pass_skeleton(d_fines: float, d_skeleton: float) -> bool:
+    """True when fines of diameter ``d_fines`` [m] pass every pore throat of a skeleton of
+    grains no smaller than ``d_skeleton`` [m] (its tightest constriction, three touching
+    spheres, is ``TIGHTEST_CONSTRICTION_RATIO`` x d_skeleton): such a skeleton cannot hold
+    them, and under gravity they sift down into its lowest voids."""
+    return d_fines < TIGHTEST_CONSTRICTION_RATIO * d_skeleton
 
 
 def size_groups(radius: np.ndarray) -> list[np.ndarray]:
@@ -53,20 +72,22 @@ def place(radius: np.ndarray, container_radius: float, height: float,
 
 def place_among(radius: np.ndarray, x_fixed: np.ndarray, r_fixed: np.ndarray,
                 container_radius: float, height: float,
-                rng: np.random.Generator) -> np.ndarray | None:
+                rng: np.random.Generator, *, sifted: bool = False) -> np.ndarray | None:
     """Centres [m] of new grains of ``radius`` [m] placed without overlap in the space
     that fixed grains (centres ``x_fixed``, radii ``r_fixed``) leave in the cylinder,
-    e.g. fines in the voids of a grown skeleton; ``None`` when they do not fit."""
+    e.g. fines in the voids of a grown skeleton; ``None`` when they do not fit.
+    ``sifted``: on the lattice, from the bottom up (``SIFTED_SITE_FILL``)."""
     n0 = r_fixed.size
     r_all = np.concatenate([r_fixed, radius])
     x = np.concatenate([x_fixed, np.full((radius.size, 3), np.nan)])
     placed = np.arange(n0, dtype=np.int64)
     for group in size_groups(radius):
         group = group + n0
-        if group.size <= RSA_MAX_GRAINS:
+        if group.size <= RSA_MAX_GRAINS and not sifted:
             ok = _place_rsa(group, r_all, x, placed, container_radius, height, rng)
         else:
-            ok = _place_lattice(group, r_all, x, placed, container_radius, height, rng)
+            ok = _place_lattice(group, r_all, x, placed, container_radius, height, rng,
+                                fill=SIFTED_SITE_FILL if sifted else None)
         if not ok:
             return None
         placed = np.concatenate([placed, group])
@@ -114,8 +135,10 @@ def _place_rsa(group, radius, x, placed, container_radius, height, rng) -> bool:
     return True
 
 
-def _place_lattice(group, radius, x, placed, container_radius, height, rng) -> bool:
-    """Grains of ``group`` on random free sites of a jittered cubic lattice."""
+def _place_lattice(group, radius, x, placed, container_radius, height, rng,
+                   fill: float | None = None) -> bool:
+    """Grains of ``group`` on random free sites of a jittered cubic lattice (with
+    ``fill``: on a random ``fill`` share of the lowest free sites)."""
     r_max = radius[group].max() * (1.0 + PLACEMENT_CLEARANCE)
     spacing = (1.0 + LATTICE_GAP) * 2.0 * r_max
     jitter = LATTICE_JITTER * 0.5 * (spacing - 2.0 * r_max)
@@ -139,6 +162,9 @@ def _place_lattice(group, radius, x, placed, container_radius, height, rng) -> b
         sites = sites[free]
     if len(sites) < group.size:
         return False
+    if fill is not None:  # the lowest group.size / fill free sites
+        lowest = min(len(sites), math.ceil(group.size / fill))
+        sites = sites[np.argsort(sites[:, 2], kind="stable")[:lowest]]
     pick = rng.choice(len(sites), size=group.size, replace=False)
     x[group] = sites[np.sort(pick)]
     return True

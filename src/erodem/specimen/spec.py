@@ -55,6 +55,17 @@ DEFAULT_DEPOSITION_STEPS = 200_000
 #: skeleton deposition friction (measured on the small test specimen: 0.1 settles in
 #: 200k steps to 5e-3 where 0 still slides at 1e-1, and packs as dense, n 0.411 vs 0.419)
 DEFAULT_DEPOSITION_FRICTION = 0.1
+#: packing stiffness / the run's while sifted fines are compacted and settled
+#: (measured on the test model: at 0.01 x E* the packing step is 18x the run's, and
+#: the frictionless fines bed compacted in 100k steps; stiffened back in stages)
+DEFAULT_PACKING_STIFFNESS_FACTOR = 0.01
+#: most steps of the sifted fines' frictionless compaction (measured on the test
+#: model at 0.01 x E*, 10 g: the bed's mean height stopped falling after ~80k steps)
+DEFAULT_COMPACTION_STEPS = 100_000
+#: stages of the return from the packing stiffness to the run's (x 10 each at 0.01)
+DEFAULT_STIFFENING_STAGES = 2
+#: allowed values of sample.packing.fines_placement (docs/specimen.md)
+FINES_PLACEMENTS = ("auto", "sifted", "uniform")
 
 
 @dataclass(frozen=True)
@@ -135,6 +146,29 @@ class PackingParameters:
         the whole sample settled at the run's friction.
     deposition_steps : int
         Most steps of the skeleton deposition.
+    fines_placement : str
+        Where the fines are placed in the deposited skeleton's voids before they are
+        grown: ``"uniform"`` (spread through all the voids), ``"sifted"`` (the
+        lowest voids first, from the bottom up: where gravity takes fines that the
+        skeleton cannot hold), or ``"auto"`` (sifted when the fines are finer than
+        the skeleton's tightest pore throat, 0.155 x its smallest diameter, else
+        uniform). Fines spread through a skeleton that cannot hold them drain
+        through it during settling, which takes millions of steps.
+    compaction_steps : int
+        Most steps of the sifted fines' compaction under the raised gravity (it ends
+        earlier at ``deposition_unbalanced_force_tol``); a quarter of it more for
+        the unloading to g.
+    compaction_friction : float
+        Friction of sifted fines while they compact into a bed under the raised
+        gravity (0: they slide into the densest bed; a frictional bed of loose fines
+        creeps for millions of steps). The run's friction is then restored.
+    packing_stiffness_factor : float
+        Contact stiffness (E*) while sifted fines are grown, compacted and settled /
+        the run's, in (0, 1]: the packing step grows with 1/sqrt(factor). The
+        stiffness is brought back to the run's in ``stiffening_stages`` geometric
+        stages, each cycled to equilibrium, before the final cycles.
+    stiffening_stages : int
+        Stages of the return to the run's stiffness.
     deposition_unbalanced_force_tol : float
         Unbalanced-force ratio that ends the skeleton deposition (it only has to
         come to rest roughly before the fines are placed in its voids).
@@ -176,6 +210,11 @@ class PackingParameters:
     deposition_friction: float = DEFAULT_DEPOSITION_FRICTION
     deposition_unbalanced_force_tol: float = DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL
     deposition_steps: int = DEFAULT_DEPOSITION_STEPS
+    fines_placement: str = "auto"
+    compaction_friction: float = 0.0
+    compaction_steps: int = DEFAULT_COMPACTION_STEPS
+    packing_stiffness_factor: float = DEFAULT_PACKING_STIFFNESS_FACTOR
+    stiffening_stages: int = DEFAULT_STIFFENING_STAGES
     unbalanced_force_tol: float = DEFAULT_UNBALANCED_FORCE_TOL
     max_overlap_ratio: float = DEFAULT_MAX_OVERLAP_RATIO
     check_interval: int = 500
@@ -194,7 +233,14 @@ class PackingParameters:
         _positive(self.unbalanced_force_tol, f"{field}.unbalanced_force_tol", "")
         _non_negative(self.expansion_friction, f"{field}.expansion_friction")
         _non_negative(self.deposition_friction, f"{field}.deposition_friction")
+        _non_negative(self.compaction_friction, f"{field}.compaction_friction")
+        if not 0.0 < self.packing_stiffness_factor <= 1.0:
+            raise SpecimenError(f"{field}.packing_stiffness_factor = {self.packing_stiffness_factor!r}: "
+                                f"allowed range is (0, 1] (1 = pack at the run's stiffness)")
         _positive(self.deposition_unbalanced_force_tol, f"{field}.deposition_unbalanced_force_tol", "")
+        if self.fines_placement not in FINES_PLACEMENTS:
+            raise SpecimenError(f"{field}.fines_placement = {self.fines_placement!r}: allowed values "
+                                f"are {', '.join(repr(v) for v in FINES_PLACEMENTS)}")
         if not 0.0 <= self.local_damping < 1.0:
             raise SpecimenError(f"{field}.local_damping = {self.local_damping!r}: allowed range is [0, 1)")
         if not self.timestep_factor >= 1.0:
@@ -204,7 +250,7 @@ class PackingParameters:
             raise SpecimenError(f"{field}.settling_gravity_factor = {self.settling_gravity_factor!r}: "
                                 f"must be >= 1 (1 = settle under plain gravity)")
         for name in ("stage_steps", "check_interval", "max_steps", "final_steps", "porosity_bands",
-                     "unloading_stages", "deposition_steps"):
+                     "unloading_stages", "deposition_steps", "stiffening_stages", "compaction_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SpecimenError(f"{field}.{name} = {value!r}: must be an integer >= 1")
@@ -405,6 +451,9 @@ def _from_table(cls, table: Mapping, field: str):
         elif isinstance(default, int):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise SpecimenError(f"{field}.{key} = {value!r}: must be an integer")
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise SpecimenError(f"{field}.{key} = {value!r}: must be a string")
         else:
             value = _float(value, f"{field}.{key}")
         kwargs[key] = value
