@@ -460,7 +460,11 @@ def generate(
                 runner.choose_timestep()
                 runner.settle("compaction", limit=limit, gravity_factor=gravity,
                               tol=pk.deposition_unbalanced_force_tol, check_overlap=False)
+            # the skeleton released onto the still frictionless bed, so that fines
+            # wedged against it while it was held can unload before friction locks them
             state.fixed[:] = 0
+            runner.settle("compaction", limit=unloading, tol=pk.deposition_unbalanced_force_tol,
+                          check_overlap=False)
     growth_steps = engine.steps
 
     # with the servo the sample settles with a free top: the lid is lifted clear of
