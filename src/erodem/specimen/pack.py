@@ -13,7 +13,8 @@ Method (docs/specimen.md):
    expansion (:func:`growth_step` bounds the overlap one stage creates). Sifted fines
    grow and compact frictionless at ``packing_stiffness_factor`` x E* under the raised
    gravity, the skeleton held still, then unload to g and take the run's stiffness
-   back in stages; uniform fines grow with gravity off.
+   back in stages; the skeleton is then released onto the still frictionless bed.
+   Uniform fines grow with gravity off.
 4. **Settling.** The run's friction, the lid lifted clear (``lid_servo``): sifted,
    under g at the run's stiffness; uniform, under gravity stepped down from
    ``settling_gravity_factor`` x g; each stage to the equilibrium criterion (every

@@ -166,7 +166,8 @@ class PackingParameters:
         Contact stiffness (E*) while sifted fines are grown, compacted and settled /
         the run's, in (0, 1]: the packing step grows with 1/sqrt(factor). The
         stiffness is brought back to the run's in ``stiffening_stages`` geometric
-        stages, each cycled to equilibrium, before the final cycles.
+        stages (the fines still frictionless, the skeleton held; each stage a quarter
+        of ``compaction_steps``) before the skeleton is released and friction restored.
     stiffening_stages : int
         Stages of the return to the run's stiffness.
     deposition_unbalanced_force_tol : float
