@@ -160,6 +160,8 @@ def test_contact_history_transfers_to_a_new_engine():
     ({"packing_stiffness_factor": 0.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
     ({"packing_stiffness_factor": 2.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
     ({"compaction_steps": 0}, ["sample.packing.compaction_steps", ">= 1"]),
+    ({"unbalanced_force_measure": "max"},
+     ["sample.packing.unbalanced_force_measure", "'max'", "'mean'", "'by-fraction'"]),
 ])
 def test_bad_packing_parameters_name_the_field(table, words):
     with pytest.raises(SpecimenError) as err:

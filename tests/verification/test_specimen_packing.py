@@ -98,13 +98,25 @@ def test_packing_from_grain_csv(small, tmp_path):
 
 
 def test_equilibrium_criterion(small):
+    """Issue 3's criterion (the default measure): mean |sum f| / mean contact force
+    below the tolerance, the largest overlap below its bound, at the run's step."""
     r = small.report
     assert r.converged, r.note
-    tol = small.spec.packing.unbalanced_force_tol
-    assert max(r.unbalanced_force_ratio_by_fraction.values()) < tol
-    assert r.unbalanced_force_ratio < tol
+    assert small.spec.packing.unbalanced_force_measure == "mean"
+    assert r.unbalanced_force_ratio < small.spec.packing.unbalanced_force_tol
     assert r.max_overlap_ratio < small.spec.packing.max_overlap_ratio
     assert r.final_timestep == small.dem.timestep
+
+
+def test_equilibrium_criterion_by_fraction():
+    """The stricter measure: the ratio within every fraction below the tolerance."""
+    sp = generate(_small_spec(unbalanced_force_measure="by-fraction"), dem=DemSettings())
+    r = sp.report
+    assert r.converged, r.note
+    tol = sp.spec.packing.unbalanced_force_tol
+    assert max(r.unbalanced_force_ratio_by_fraction.values()) < tol
+    assert r.unbalanced_force_ratio < tol
+    assert r.max_overlap_ratio < sp.spec.packing.max_overlap_ratio
 
 
 def _at_rest(specimen, steps):
@@ -112,8 +124,8 @@ def _at_rest(specimen, steps):
     e = make_engine(specimen, local_damping=0.0)
     e.run(steps)
     weight = float(e.state.mass.sum()) * 9.81
-    worst = float(np.max(measure.unbalanced_force_ratio_by_fraction(e)))
-    return worst, e.wall_normal_force("lid") / weight, float(np.abs(e.state.v).max())
+    ratio = measure.equilibrium_ratio(e, specimen.spec.packing.unbalanced_force_measure)
+    return ratio, e.wall_normal_force("lid") / weight, float(np.abs(e.state.v).max())
 
 
 def test_reloaded_specimen_stays_at_rest(small, tmp_path):

@@ -130,3 +130,17 @@ def unbalanced_force_ratio_by_fraction(engine) -> np.ndarray:
         elif not sel.any():
             out[k] = 0.0
     return out
+
+
+def equilibrium_ratio(engine, how: str = "mean") -> float:
+    """The unbalanced-force ratio that decides equilibrium [-].
+
+    ``"mean"``: :meth:`DEMEngine.unbalanced_force_ratio` (PFC's mean ratio: mean
+    |resultant| over the free grains / mean contact normal force); ``"by-fraction"``:
+    the largest of :func:`unbalanced_force_ratio_by_fraction`.
+    """
+    if how == "mean":
+        return float(engine.unbalanced_force_ratio())
+    if how == "by-fraction":
+        return float(np.max(unbalanced_force_ratio_by_fraction(engine)))
+    raise ValueError(f"unbalanced-force measure {how!r}: allowed 'mean', 'by-fraction'")

@@ -15,10 +15,10 @@ Method (docs/specimen.md):
    gravity, the skeleton held still, then unload to g and take the run's stiffness
    back in stages; the skeleton is then released onto the still frictionless bed.
    Uniform fines grow with gravity off.
-4. **Settling.** The run's friction, the lid lifted clear (``lid_servo``): sifted,
-   under g at the run's stiffness; uniform, under gravity stepped down from
-   ``settling_gravity_factor`` x g; each stage to the equilibrium criterion (every
-   fraction's unbalanced-force ratio, the largest overlap).
+4. **Settling.** The run's friction and stiffness, the lid lifted clear
+   (``lid_servo``), under gravity stepped down from ``settling_gravity_factor`` x g to
+   g, each stage to the equilibrium criterion (the unbalanced-force ratio of
+   ``unbalanced_force_measure``, the largest overlap) or its budget.
 5. **At rest.** The lid set on the surface, velocities zeroed, ``final_steps`` at the
    run's own step and the criterion checked again; optionally the lid removed.
 
@@ -475,21 +475,17 @@ def generate(
         _set_lid(engine, measure.sample_height(state.x, state.radius) + LID_CLEARANCE_DIAMETERS
                  * 2.0 * float(state.radius.max()))
 
-    # 3. settling at the run's friction
+    # 3. settling at the run's friction and stiffness: gravity raised, brought back to
+    #    g in stages (each ended at the tolerance or its budget), then cycled under g
+    #    to equilibrium. The raised gravity hurries the slow gravity-driven
+    #    rearrangements (a fine between two surfaces rolls about the axis through
+    #    its two contacts until it finds a third; its time scale goes as 1/sqrt(g))
     _set_friction(engine, dem.friction, dem.wall_friction)
-    if sifted:
-        # the compacted bed locks under g at the run's friction and stiffness, the
-        # skeleton free again and resting on it
+    factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
+    for factor in factors:
+        engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
         runner.choose_timestep()
-        runner.settle("settling", limit=pk.max_steps)
-    else:
-        # gravity raised, brought back to g in stages (each ended at the stage
-        # tolerance), then cycled under g to equilibrium
-        factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
-        for factor in factors:
-            engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
-            runner.choose_timestep()
-            runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
+        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
     packing_dt = engine.dt
     engine.dt = dem.timestep
     if pk.lid_servo:
@@ -623,9 +619,9 @@ class _Runner:
                tol: float | None = None, check_overlap: bool | None = None) -> bool:
         """Cycle until equilibrium (after at least ``minimum`` steps); False at ``limit``.
 
-        Equilibrium: the unbalanced-force ratio of every fraction below ``tol``
-        (default ``unbalanced_force_tol``) and, if ``check_overlap`` (default: under
-        plain gravity), the largest overlap below ``max_overlap_ratio``.
+        Equilibrium: the unbalanced-force ratio (``unbalanced_force_measure``) below
+        ``tol`` (default ``unbalanced_force_tol``) and, if ``check_overlap`` (default:
+        under plain gravity), the largest overlap below ``max_overlap_ratio``.
         """
         e, pk = self.engine, self.pk
         start = e.steps
@@ -633,7 +629,7 @@ class _Runner:
             check_overlap = gravity_factor == 1.0
         while e.steps - start < limit:
             self.run(pk.check_interval)
-            ratio = float(np.max(measure.unbalanced_force_ratio_by_fraction(e)))
+            ratio = measure.equilibrium_ratio(e, pk.unbalanced_force_measure)
             overlap = measure.max_overlap_ratio(e)
             if self.progress is not None:
                 self.progress(ProgressEvent(stage, e.steps, self.scale, ratio, overlap,
@@ -764,7 +760,9 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
     note = ""
     if not converged:
         note = (f"stopped after sample.packing.max_steps = {spec.packing.max_steps}: "
-                f"largest unbalanced-force ratio of a fraction {by_fraction.max():.2e} (tolerance {spec.packing.unbalanced_force_tol:g}), "
+                f"unbalanced-force ratio ({spec.packing.unbalanced_force_measure}) "
+                f"{measure.equilibrium_ratio(engine, spec.packing.unbalanced_force_measure):.2e} "
+                f"(tolerance {spec.packing.unbalanced_force_tol:g}), "
                 f"max overlap {overlap:.2e} (bound {spec.packing.max_overlap_ratio:g})")
         if overlap >= spec.packing.max_overlap_ratio:
             note += ("; the overlaps stay large: the target porosity is too low for this "

@@ -66,6 +66,10 @@ DEFAULT_COMPACTION_STEPS = 100_000
 DEFAULT_STIFFENING_STAGES = 2
 #: allowed values of sample.packing.fines_placement (docs/specimen.md)
 FINES_PLACEMENTS = ("auto", "sifted", "uniform")
+#: allowed values of sample.packing.unbalanced_force_measure (docs/specimen.md):
+#: "mean", PFC's mean ratio over all grains and contacts (issue 3's definition);
+#: "by-fraction", that ratio within every grading fraction, the largest counted
+UNBALANCED_FORCE_MEASURES = ("mean", "by-fraction")
 
 
 @dataclass(frozen=True)
@@ -174,7 +178,13 @@ class PackingParameters:
         Unbalanced-force ratio that ends the skeleton deposition (it only has to
         come to rest roughly before the fines are placed in its voids).
     unbalanced_force_tol : float
-        Equilibrium: mean |sum f| / mean contact force below this.
+        Equilibrium: the unbalanced-force ratio (``unbalanced_force_measure``) below this.
+    unbalanced_force_measure : str
+        "mean": mean |sum f| over all free grains / mean normal force of all contacts
+        (PFC's mean ratio). "by-fraction": for every grading fraction, mean |sum f|
+        over its grains / mean normal force of the contacts they take part in, the
+        largest of them (stricter: a fraction's weak contacts are not averaged with
+        the strong ones of another).
     max_overlap_ratio : float
         Equilibrium: largest overlap / smaller radius below this.
     check_interval : int
@@ -217,6 +227,7 @@ class PackingParameters:
     packing_stiffness_factor: float = DEFAULT_PACKING_STIFFNESS_FACTOR
     stiffening_stages: int = DEFAULT_STIFFENING_STAGES
     unbalanced_force_tol: float = DEFAULT_UNBALANCED_FORCE_TOL
+    unbalanced_force_measure: str = "mean"
     max_overlap_ratio: float = DEFAULT_MAX_OVERLAP_RATIO
     check_interval: int = 500
     max_steps: int = 2_000_000
@@ -239,6 +250,9 @@ class PackingParameters:
             raise SpecimenError(f"{field}.packing_stiffness_factor = {self.packing_stiffness_factor!r}: "
                                 f"allowed range is (0, 1] (1 = pack at the run's stiffness)")
         _positive(self.deposition_unbalanced_force_tol, f"{field}.deposition_unbalanced_force_tol", "")
+        if self.unbalanced_force_measure not in UNBALANCED_FORCE_MEASURES:
+            raise SpecimenError(f"{field}.unbalanced_force_measure = {self.unbalanced_force_measure!r}: "
+                                f"allowed values are {', '.join(repr(v) for v in UNBALANCED_FORCE_MEASURES)}")
         if self.fines_placement not in FINES_PLACEMENTS:
             raise SpecimenError(f"{field}.fines_placement = {self.fines_placement!r}: allowed values "
                                 f"are {', '.join(repr(v) for v in FINES_PLACEMENTS)}")
