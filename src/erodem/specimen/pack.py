@@ -64,13 +64,13 @@ MEMORY_SAFETY_FACTOR = 3.0
 #: refuse when the estimate exceeds this share of the available memory
 MEMORY_USABLE_FRACTION = 0.8
 #: measured packing throughput [particle-steps / s / thread] on the development machine
-#: (examples/test-model.toml, sifted protocol: 7,426 grains x 550,800 steps in 492 s on
-#: 2 threads = 8.3e6 per second; the dense fines bed costs more per step than the
-#: uniform protocol's loose one, 1.25e7)
-THROUGHPUT_PER_THREAD = 4.2e6
-#: steps a specimen typically takes (deposition, compaction 200k, settling and the
-#: final cycles at 150k each), measured with the test model (550,800)
-TYPICAL_PACKING_STEPS = 550_000
+#: (examples/test-model.toml, sifted protocol with staged settling: 7,426 grains x
+#: 608,300 steps in 508 s on 2 threads = 8.9e6 per second; the dense fines bed costs
+#: more per step than the uniform protocol's loose one, 1.25e7)
+THROUGHPUT_PER_THREAD = 4.4e6
+#: steps a specimen typically takes (deposition, compaction 200k, staged settling and
+#: the final cycles), measured with the test model (608,300)
+TYPICAL_PACKING_STEPS = 610_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
 #: with the servo, the lid is lifted this many largest-grain diameters above the
