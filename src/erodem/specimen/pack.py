@@ -413,7 +413,6 @@ def generate(
                 f"is denser than this grading packs; raise sample.porosity or set "
                 f"sample.packing.lid_servo = true"
             )
-    sifted = False
     if fines is not None:
         # 2. the fines are placed in the voids of the skeleton at reduced radii and
         #    grown there: spread through the voids, with gravity off at friction
