@@ -250,12 +250,9 @@ class PackingParameters:
             raise SpecimenError(f"{field}.packing_stiffness_factor = {self.packing_stiffness_factor!r}: "
                                 f"allowed range is (0, 1] (1 = pack at the run's stiffness)")
         _positive(self.deposition_unbalanced_force_tol, f"{field}.deposition_unbalanced_force_tol", "")
-        if self.unbalanced_force_measure not in UNBALANCED_FORCE_MEASURES:
-            raise SpecimenError(f"{field}.unbalanced_force_measure = {self.unbalanced_force_measure!r}: "
-                                f"allowed values are {', '.join(repr(v) for v in UNBALANCED_FORCE_MEASURES)}")
-        if self.fines_placement not in FINES_PLACEMENTS:
-            raise SpecimenError(f"{field}.fines_placement = {self.fines_placement!r}: allowed values "
-                                f"are {', '.join(repr(v) for v in FINES_PLACEMENTS)}")
+        _one_of(self.unbalanced_force_measure, UNBALANCED_FORCE_MEASURES,
+                f"{field}.unbalanced_force_measure")
+        _one_of(self.fines_placement, FINES_PLACEMENTS, f"{field}.fines_placement")
         if not 0.0 <= self.local_damping < 1.0:
             raise SpecimenError(f"{field}.local_damping = {self.local_damping!r}: allowed range is [0, 1)")
         if not self.timestep_factor >= 1.0:
@@ -440,6 +437,12 @@ def _non_negative(value, name: str) -> None:
         math.isfinite(value) and value >= 0.0
     ):
         raise SpecimenError(f"{name} = {value!r}: must be finite and >= 0")
+
+
+def _one_of(value, allowed: tuple[str, ...], name: str) -> None:
+    if value not in allowed:
+        raise SpecimenError(f"{name} = {value!r}: allowed values are "
+                            f"{', '.join(repr(v) for v in allowed)}")
 
 
 def _open_unit(value, name: str) -> None:
