@@ -85,3 +85,34 @@ def test_sliding_above_the_slip_threshold():
     assert np.linalg.norm(shear) == pytest.approx(mu * engine.plane_fn[0, 0], rel=1e-9)
     v = engine.state.v[0, 0]
     assert v / t == pytest.approx((F - mu * m * G) / m, rel=0.02)
+
+
+def test_sphere_in_a_groove_rolls_about_the_axis_through_its_two_contacts():
+    """A sphere held by two surfaces is not in equilibrium when gravity has a
+    component along the groove: without rolling resistance it rolls about the chord
+    through its two contact points (distance d = r cos(alpha) from the centre, 2 alpha
+    the angle between the contact normals), v = omega d, so that
+    a = g sin(theta) / (1 + I / (m d^2)) = g sin(theta) / (1 + 0.4 / cos^2 alpha).
+    This is how the last fines in a packed specimen move (docs/specimen.md)."""
+    r, mu, theta, alpha = 1e-3, 0.5, math.radians(10.0), math.radians(45.0)
+    model = LinearContactModel(effective_modulus=1e9)
+    normals = [(0.0, math.sin(alpha), math.cos(alpha)), (0.0, -math.sin(alpha), math.cos(alpha))]
+    walls = WallSet([Plane((0, 0, 0), n, friction=mu, name=f"side{k}") for k, n in enumerate(normals)])
+    state = ParticleState.from_arrays([[0.0, 0.0, r / math.cos(alpha)]], r, 2650.0, friction=mu)
+    engine = DEMEngine(state, walls, model, dt=1e-7, local_damping=0.7)
+    engine.gravity[:] = (0.0, 0.0, -G)  # seat it in the groove first, then tilt gravity
+    engine.run(20000)
+    state.v[:] = 0.0
+    state.omega[:] = 0.0
+    engine.local_damping = 0.0
+    engine.gravity[:] = (G * math.sin(theta), 0.0, -G * math.cos(theta))
+    x0, t0 = state.x[0, 0], engine.time
+    engine.run(20000)
+    t = engine.time - t0
+    a = G * math.sin(theta) / (1.0 + 0.4 / math.cos(alpha) ** 2)
+    assert state.x[0, 0] - x0 == pytest.approx(0.5 * a * t * t, rel=0.02)
+    # no slip at either contact: the spin is about the chord (the y axis), omega d = v;
+    # (sliding would give g sin(theta), rolling on one contact g sin(theta) / 1.4)
+    d = r * math.cos(alpha)
+    assert np.linalg.norm(state.omega[0]) * d == pytest.approx(state.v[0, 0], rel=0.02)
+    assert abs(state.omega[0, 0]) < 1e-9 * np.linalg.norm(state.omega[0]) + 1e-12
