@@ -108,9 +108,10 @@ def unbalanced_force_ratio_by_fraction(engine) -> np.ndarray:
 
     For fraction k: mean |resultant force| over its free grains divided by the mean
     normal force of the contacts (grain-grain and grain-wall) its grains take part in;
-    ``inf`` when its grains have no contact. A few strong coarse contacts cannot then
-    hide fines that are still falling (the overall ratio of
-    :meth:`DEMEngine.unbalanced_force_ratio` averages over all contacts).
+    ``inf`` when its grains have no contact. Each fraction is measured against its
+    own contacts (the overall ratio of :meth:`DEMEngine.unbalanced_force_ratio`
+    averages over all of them); a coarse grain's many weak contacts with fines make
+    this stricter for the coarse fraction (docs/specimen.md, "Equilibrium").
     """
     s, nb = engine.state, engine.neighbors
     nfrac = int(s.fraction.max()) + 1 if s.n else 0
