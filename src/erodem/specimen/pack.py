@@ -392,14 +392,14 @@ def generate(
     if grains is None:
         # 1. the skeleton (all but the finest size group) is deposited under raised
         #    gravity at the settling friction, from a loose placement in a tall container
-        engine.gravity[:] = pk.settling_gravity_factor * np.asarray(GRAVITY_M_S2)
+        _set_gravity(engine, pk.settling_gravity_factor)
         runner.choose_timestep()
         runner.settle("deposition", limit=pk.deposition_steps, gravity_factor=pk.settling_gravity_factor,
                       tol=pk.deposition_unbalanced_force_tol)
         if fines is not None and pk.settling_gravity_factor > 1.0:
             # unloaded to g before the fines go in (a skeleton held with contact
             # forces of the raised gravity creeps at the run's friction once released)
-            engine.gravity[:] = np.asarray(GRAVITY_M_S2)
+            _set_gravity(engine, 1.0)
             runner.choose_timestep()
             runner.settle("deposition", limit=pk.deposition_steps, check_overlap=False,
                           tol=pk.deposition_unbalanced_force_tol)
@@ -427,11 +427,11 @@ def generate(
         if sifted:  # the skeleton held still: its weight must not rest on soft fines
             state.fixed[:] = 1
             _set_modulus(engine, model, pk.packing_stiffness_factor)
-            engine.gravity[:] = pk.settling_gravity_factor * np.asarray(GRAVITY_M_S2)
+            _set_gravity(engine, pk.settling_gravity_factor)
             _set_friction(engine, pk.deposition_friction, pk.deposition_friction)
             fines_friction = pk.compaction_friction
         else:
-            engine.gravity[:] = 0.0
+            _set_gravity(engine, 0.0)
             _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
             fines_friction = pk.expansion_friction
         height = engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]
@@ -456,7 +456,7 @@ def generate(
             stiffer = stiffening_factors(pk.packing_stiffness_factor, pk.stiffening_stages)
             stages += [(1.0, f, unloading) for f in stiffer]
             for gravity, stiffness, limit in stages:
-                engine.gravity[:] = gravity * np.asarray(GRAVITY_M_S2)
+                _set_gravity(engine, gravity)
                 _set_modulus(engine, model, stiffness)
                 runner.choose_timestep()
                 runner.settle("compaction", limit=limit, gravity_factor=gravity,
@@ -482,7 +482,7 @@ def generate(
     _set_friction(engine, dem.friction, dem.wall_friction)
     factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
     for factor in factors:
-        engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
+        _set_gravity(engine, factor)
         runner.choose_timestep()
         runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
     packing_dt = engine.dt
@@ -644,6 +644,11 @@ def _set_friction(engine: DEMEngine, grains: float, walls: float) -> None:
     engine.state.friction[:] = grains
     for w in engine.walls.planes + engine.walls.cylinders:
         w.friction = walls
+
+
+def _set_gravity(engine: DEMEngine, factor: float) -> None:
+    """Gravity: ``factor`` x g [m s-2] (0: off)."""
+    engine.gravity[:] = factor * np.asarray(GRAVITY_M_S2)
 
 
 def _set_modulus(engine: DEMEngine, model: LinearContactModel, factor: float) -> None:
