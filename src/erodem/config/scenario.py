@@ -123,7 +123,7 @@ class Fluid(_Section):
     density: PositiveFloat = Field(WATER_DENSITY_KG_M3, description="rho_f [kg m-3]")
     viscosity: PositiveFloat = Field(WATER_VISCOSITY_PA_S, description="mu_f [Pa s]")
     timestep: PositiveFloat | None = Field(None, description="fluid step [s]; = interval x DEM step")
-    porosity_method: Literal["polyhedron", "centroid"] = "polyhedron"
+    porosity_method: Literal["exact", "polyhedron", "centroid"] = "exact"
     headroom: NonNegativeFloat = Field(0.02, description="grain-free column above the sample [m]")
     mode: Literal["transient", "darcy"] = "transient"
 

@@ -65,6 +65,13 @@ if TYPE_CHECKING:
 #: DEM steps per fluid step (SPEC section 5: dt = 2e-7 s, dt_f = 2e-5 s).
 DEFAULT_EXCHANGE_INTERVAL = 100
 
+#: How the fluid's storage term ``dn/dt`` is taken (docs/fluid.md section 8):
+#: ``"exchange"`` the change of the grains' cell porosity over the exchange interval;
+#: ``"filtered"`` the fluid sees the grains' porosity through a first-order low-pass filter of
+#: time constant ``porosity_filter_time``; ``"none"`` no storage term (the fluid sees the
+#: current porosity, grains displace no water).
+POROSITY_RATES = ("exchange", "filtered", "none")
+
 #: Relative slack when turning a duration into a whole number of exchanges, so that
 #: 0.01 s / 2e-5 s = 499.99999999999994 gives 500 exchanges and not 501.
 EXCHANGE_COUNT_ROUNDING = 1.0e-9
@@ -245,6 +252,10 @@ class CoupledModel:
         Porosity floor [-] (clamped cells are counted in :attr:`clamp_count`).
     drag : {"di_felice", "none"}
         Drag law in the DEM kernel (``"none"``: pressure-gradient force and buoyancy only).
+    porosity_rate : {"exchange", "filtered", "none"}
+        How the fluid's storage term dn/dt is taken (:data:`POROSITY_RATES`).
+    porosity_filter_time : float
+        Time constant [s] of the ``"filtered"`` porosity (default: 5 fluid steps).
 
     Notes
     -----
@@ -263,7 +274,11 @@ class CoupledModel:
         method: str = "polyhedron",
         porosity_floor: float = POROSITY_FLOOR,
         drag: str = "di_felice",
+        porosity_rate: str = "exchange",
+        porosity_filter_time: float | None = None,
     ) -> None:
+        if porosity_rate not in POROSITY_RATES:
+            raise ValueError(f"porosity_rate must be one of {POROSITY_RATES}, got {porosity_rate!r}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         if drag not in DRAG_MODELS:
@@ -280,6 +295,13 @@ class CoupledModel:
         self.method = method
         self.porosity_floor = float(porosity_floor)
         self.drag = drag
+        self.porosity_rate = porosity_rate
+        self.porosity_filter_time = (
+            5.0 * self.fluid_dt if porosity_filter_time is None else float(porosity_filter_time)
+        )
+        if not self.porosity_filter_time > 0.0:
+            raise ValueError(f"porosity_filter_time = {porosity_filter_time!r}; must be > 0 s")
+        self._fluid_porosity: np.ndarray | None = None
         self.eroded = ErosionRecord()
         #: total number of cell clamps at the porosity floor, summed over exchanges
         self.clamp_count = 0
@@ -434,12 +456,13 @@ class CoupledModel:
 
         # 3. fluid step ending at t
         t_fluid = _time.perf_counter()
-        if first:
-            self.solver.set_porosity(porosity)  # no spurious storage term at the start
+        fluid_n = self._porosity_seen_by_fluid(porosity, first)
+        if first or self.porosity_rate == "none":
+            self.solver.set_porosity(fluid_n)  # no storage term (at the start: none spurious)
         i_t = self.gradient_at(t)
         p_in = inlet_pressure(i_t, grid.sample_height, rho)
         f = self.solver.step(
-            self.fluid_dt, porosity=porosity, beta=beta_c, grain_velocity=vbar_c, inlet_pressure=p_in
+            self.fluid_dt, porosity=fluid_n, beta=beta_c, grain_velocity=vbar_c, inlet_pressure=p_in
         )
         self.timers.fluid += _time.perf_counter() - t_fluid
 
@@ -468,6 +491,15 @@ class CoupledModel:
         )  # fmt: skip
         self.timers.exchange += _time.perf_counter() - t_start
         return self.last
+
+    def _porosity_seen_by_fluid(self, porosity: np.ndarray, first: bool) -> np.ndarray:
+        """Cell porosity handed to the fluid step (``porosity_rate``)."""
+        if self.porosity_rate != "filtered" or first or self._fluid_porosity is None:
+            self._fluid_porosity = porosity
+            return porosity
+        alpha = self.fluid_dt / (self.porosity_filter_time + self.fluid_dt)
+        self._fluid_porosity = self._fluid_porosity + alpha * (porosity - self._fluid_porosity)
+        return self._fluid_porosity
 
     def advance(
         self,

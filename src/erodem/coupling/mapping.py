@@ -11,8 +11,15 @@ Every grain gets a small list of the cells it touches and a weight per cell
 so the drag on the grains and its reaction on the fluid balance exactly:
 ``sum_cells F_cell = sum_grains f_d`` (weights of a grain sum to 1).
 
-Two methods (SPEC section 3):
+Three methods (SPEC section 3; docs/fluid.md section 3 compares them):
 
+``"exact"`` (default)
+    A grain's weight in a cell is the volume of its sphere inside the cell's box, exactly
+    (:mod:`erodem.coupling.intersection`), for any ratio of grain to cell size; the part of a
+    grain that crosses the container wall (its contact overlap) is removed from the cells
+    (sub-sampled, see :data:`WALL_CLIP_FRACTION`), so a wall-cut cell holds only solid inside
+    the cylinder. This is the only method whose cell porosity stays physical when grains are
+    larger than cells (the seed's 7.5 mm grains in 5 mm cells).
 ``"centroid"``
     A grain counts wholly in the cell holding its centre.
 ``"polyhedron"``
@@ -20,13 +27,13 @@ Two methods (SPEC section 3):
     the cube's volume overlap with the cell, a product of three 1-D overlap fractions. A grain
     spans up to ``ceil(2 r / h) + 1`` cells per axis (3 for a 7.5 mm grain in 5 mm cells).
 
-Boundary rules (polyhedron): the part of a cube below the grid bottom or outside the grid's
-x-y square is clipped off (the grain itself is inside the container: only its cube pokes out),
-and the part in inactive cells (outside the cylinder) is dropped; the weights are renormalised
-to sum to 1. The part above the grid top is *not* counted in the porosity: ``grid_fraction``
-(the fraction of the clipped cube below the top) scales the grain's solid volume, so porosity
-changes continuously as a grain leaves through the outlet. A grain whose cube lies wholly
-above the top has no cells (it is being removed as eroded). A grain whose centre is below the
+Boundary rules (exact and polyhedron): the part of a sphere (cube) below the grid bottom or
+outside the grid's x-y square is clipped off (the grain itself is inside the container: only
+its overlap, or its cube, pokes out), and the part in inactive cells (outside the cylinder)
+is dropped; the weights are renormalised to sum to 1. The part above the grid top is *not*
+counted in the porosity: ``grid_fraction`` (the fraction of the clipped sphere or cube below
+the top) scales the grain's solid volume, so porosity changes continuously as a grain leaves
+through the outlet. A grain wholly above the top has no cells (it is being removed as eroded). A grain whose centre is below the
 grid bottom, outside the grid square, or (centroid) in an inactive cell is an error.
 
 Cell arrays are flat C-order indices ``(i * ny + j) * nz + k`` of ``(nx, ny, nz)`` arrays.
@@ -42,6 +49,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from erodem.coupling.intersection import cap_volume, cumulative_volume
 from erodem.fluid.grid import FluidGrid
 
 #: Smallest porosity a cell may take [-]. The centroid method puts a whole 7.5 mm grain
@@ -52,11 +60,22 @@ from erodem.fluid.grid import FluidGrid
 POROSITY_FLOOR = 0.05
 
 #: Porosity mapping methods.
-METHODS = ("centroid", "polyhedron")
+METHODS = ("exact", "polyhedron", "centroid")
 
 #: Relative-velocity magnitude [m s-1] below which a grain's drag coefficient is taken from
 #: ``fallback`` in :func:`drag_coefficient_from_force` (|f| / |u - v| is 0/0 there).
 RELATIVE_VELOCITY_FLOOR_M_S = 1.0e-12
+
+#: ``"exact"`` method: a grain that crosses the container wall (by its contact overlap) has
+#: the part outside the cylinder removed from its cells when that part exceeds this fraction
+#: of its volume (plane-cap estimate ``delta^2 (3 r - delta) / (4 r^3)``; 1e-6 is an overlap
+#: of 1.2e-3 r). Below it the error is at most this fraction of one grain.
+WALL_CLIP_FRACTION = 1.0e-6
+
+#: Lattice points per axis used to sub-sample the part of a wall-crossing grain outside the
+#: cylinder (``"exact"`` method). 24^3 points, ~7,200 inside the ball: the outside part is
+#: resolved to ~1 % of the ball volume for a grain half across the wall.
+WALL_CLIP_SAMPLES = 24
 
 
 class PorosityClampWarning(RuntimeWarning):
@@ -190,6 +209,195 @@ def _polyhedron_weights(
             weight[g, q] /= total
         count[g] = m
         grid_fraction[g] = lz / (zh_cube - zl)
+    return n_below, n_outside, n_overflow
+
+
+@njit(cache=True)
+def _outside_cylinder_volume(x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_r, samples, out):
+    """Sub-sampled volume [m^3] of the ball outside the cylinder, per cell of the ball's block.
+
+    ``samples`` points per axis on a cell-centred lattice over the ball's bounding cube; each
+    lattice point inside the ball and outside the cylinder ``(X - cx)^2 + (Y - cy)^2 > R^2``
+    adds its share of the ball volume to the cell of ``out`` (local indices along the node
+    lists, absolute coordinates) that holds it.
+    """
+    na = x_nodes.shape[0] - 1
+    nb = y_nodes.shape[0] - 1
+    nc = z_nodes.shape[0] - 1
+    for a in range(na):
+        for b in range(nb):
+            for c in range(nc):
+                out[a, b, c] = 0.0
+    step = 2.0 * r / samples
+    inside_count = 0
+    rr = r * r
+    bb = big_r * big_r
+    for i in range(samples):
+        px = -r + (i + 0.5) * step
+        for j in range(samples):
+            py = -r + (j + 0.5) * step
+            for k in range(samples):
+                pz = -r + (k + 0.5) * step
+                if px * px + py * py + pz * pz >= rr:
+                    continue
+                inside_count += 1
+                qx = x + px - cx
+                qy = y + py - cy
+                if qx * qx + qy * qy <= bb:
+                    continue
+                if not (x_nodes[0] <= x + px < x_nodes[na] and y_nodes[0] <= y + py < y_nodes[nb]
+                        and z_nodes[0] <= z + pz < z_nodes[nc]):
+                    continue  # already clipped off with the grid
+                a = 0
+                while a < na - 1 and x + px >= x_nodes[a + 1]:
+                    a += 1
+                b = 0
+                while b < nb - 1 and y + py >= y_nodes[b + 1]:
+                    b += 1
+                c = 0
+                while c < nc - 1 and z + pz >= z_nodes[c + 1]:
+                    c += 1
+                out[a, b, c] += 1.0
+    if inside_count == 0:
+        return
+    dv = (4.0 / 3.0) * math.pi * r * r * r / inside_count
+    for a in range(na):
+        for b in range(nb):
+            for c in range(nc):
+                out[a, b, c] *= dv
+
+
+@njit(cache=True, parallel=True)
+def _sphere_weights(
+    pos, radius, x0, y0, z0, h, nx, ny, nz, active, cx, cy, big_r, cell_index, weight, count,
+    grid_fraction,
+):  # fmt: skip
+    """Exact sphere-cell volume weights (module docstring). Returns (n_below, n_outside, n_overflow)."""
+    n = pos.shape[0]
+    kmax = cell_index.shape[1]
+    x_hi_grid = x0 + nx * h
+    y_hi_grid = y0 + ny * h
+    z_top = z0 + nz * h
+    n_below = 0
+    n_outside = 0
+    n_overflow = 0
+    for g in prange(n):
+        for q in range(kmax):
+            cell_index[g, q] = -1
+            weight[g, q] = 0.0
+        count[g] = 0
+        grid_fraction[g] = 0.0
+        x = pos[g, 0]
+        y = pos[g, 1]
+        z = pos[g, 2]
+        r = radius[g]
+        if z < z0:
+            n_below += 1
+            continue
+        if x < x0 or x >= x_hi_grid or y < y0 or y >= y_hi_grid:
+            n_outside += 1
+            continue
+        zl = max(z - r, z0)
+        if zl >= z_top:
+            continue
+        zh = min(z + r, z_top)
+        xl = max(x - r, x0)
+        xh = min(x + r, x_hi_grid)
+        yl = max(y - r, y0)
+        yh = min(y + r, y_hi_grid)
+        ia0 = int(math.floor((xl - x0) / h))
+        ia1 = min(nx - 1, int(math.floor((xh - x0) / h)))
+        ib0 = int(math.floor((yl - y0) / h))
+        ib1 = min(ny - 1, int(math.floor((yh - y0) / h)))
+        ic0 = int(math.floor((zl - z0) / h))
+        ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
+        # part of the ball above the bottom, and the fraction of it below the top
+        above_bottom = cap_volume(z0 - z, r)
+        grid_fraction_g = 1.0 - cap_volume(z_top - z, r) / above_bottom
+        na = ia1 - ia0 + 1
+        nb = ib1 - ib0 + 1
+        nc = ic1 - ic0 + 1
+        if na * nb * nc > kmax:
+            n_overflow += 1
+            continue
+        if na == 1 and nb == 1 and nc == 1:
+            cell = (ia0 * ny + ib0) * nz + ic0
+            if not active[cell]:
+                n_outside += 1
+                continue
+            cell_index[g, 0] = cell
+            weight[g, 0] = 1.0
+            count[g] = 1
+            grid_fraction[g] = grid_fraction_g
+            continue
+        # cell-boundary planes across the ball (ends clipped to the ball and the grid)
+        x_nodes = np.empty(na + 1)
+        y_nodes = np.empty(nb + 1)
+        z_nodes = np.empty(nc + 1)
+        for a in range(na + 1):
+            x_nodes[a] = x0 + (ia0 + a) * h
+        for b in range(nb + 1):
+            y_nodes[b] = y0 + (ib0 + b) * h
+        for c in range(nc + 1):
+            z_nodes[c] = z0 + (ic0 + c) * h
+        x_nodes[0] = xl
+        x_nodes[na] = xh
+        y_nodes[0] = yl
+        y_nodes[nb] = yh
+        z_nodes[0] = zl
+        z_nodes[nc] = zh
+        cum = np.empty((na + 1, nb + 1, nc + 1))
+        for a in range(na + 1):
+            for b in range(nb + 1):
+                for c in range(nc + 1):
+                    cum[a, b, c] = cumulative_volume(x_nodes[a] - x, y_nodes[b] - y, z_nodes[c] - z, r)
+        vol = np.empty((na, nb, nc))
+        for a in range(na):
+            for b in range(nb):
+                for c in range(nc):
+                    vol[a, b, c] = (
+                        cum[a + 1, b + 1, c + 1] - cum[a, b + 1, c + 1] - cum[a + 1, b, c + 1]
+                        - cum[a + 1, b + 1, c] + cum[a, b, c + 1] + cum[a, b + 1, c]
+                        + cum[a + 1, b, c] - cum[a, b, c]
+                    )  # fmt: skip
+        # the part of a ball that crosses the container wall lies outside every cell's
+        # water volume: sub-sample it away where it is not negligible
+        dxy = math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy))
+        depth = dxy + r - big_r
+        if depth > 0.0 and 0.25 * depth * depth * (3.0 * r - depth) / (r * r * r) > WALL_CLIP_FRACTION:
+            outside = np.empty((na, nb, nc))
+            _outside_cylinder_volume(
+                x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_r, WALL_CLIP_SAMPLES, outside
+            )
+            for a in range(na):
+                for b in range(nb):
+                    for c in range(nc):
+                        vol[a, b, c] = max(vol[a, b, c] - outside[a, b, c], 0.0)
+        m = 0
+        total = 0.0
+        for a in range(na):
+            for b in range(nb):
+                for c in range(nc):
+                    v = vol[a, b, c]
+                    if v <= 0.0:
+                        continue
+                    cell = ((ia0 + a) * ny + (ib0 + b)) * nz + (ic0 + c)
+                    if not active[cell]:
+                        continue
+                    cell_index[g, m] = cell
+                    weight[g, m] = v
+                    total += v
+                    m += 1
+        if m == 0 or total <= 0.0:
+            n_outside += 1
+            for q in range(m):
+                cell_index[g, q] = -1
+                weight[g, q] = 0.0
+            continue
+        for q in range(m):
+            weight[g, q] /= total
+        count[g] = m
+        grid_fraction[g] = grid_fraction_g
     return n_below, n_outside, n_overflow
 
 
@@ -333,7 +541,7 @@ def grain_cell_weights(
     grid: FluidGrid,
     positions: np.ndarray,
     radii: np.ndarray,
-    method: str = "polyhedron",
+    method: str = "exact",
     max_cells: int | None = None,
     out: GrainCellWeights | None = None,
 ) -> GrainCellWeights:
@@ -347,10 +555,10 @@ def grain_cell_weights(
         Grain centres [m].
     radii : ndarray, (n,)
         Grain radii [m] (> 0).
-    method : {"polyhedron", "centroid"}
+    method : {"exact", "polyhedron", "centroid"}
         Porosity method.
     max_cells : int, optional
-        Capacity K per grain. Default: ``cells_per_axis(max r, h) ** 3`` (polyhedron), 1
+        Capacity K per grain. Default: ``cells_per_axis(max r, h) ** 3`` (exact, polyhedron), 1
         (centroid).
     out : GrainCellWeights, optional
         Weights from an earlier call to overwrite in place when they have the same grain
@@ -390,7 +598,12 @@ def grain_cell_weights(
         grid_fraction = np.empty(n)
     active = np.ascontiguousarray(grid.active.ravel())
     common = (grid.x0, grid.y0, grid.z0, grid.cell_size, grid.nx, grid.ny, grid.nz, active)
-    if method == "polyhedron":
+    if method == "exact":
+        below, outside, overflow = _sphere_weights(
+            pos, r, *common, grid.center_x, grid.center_y, grid.radius, cell_index, weight, count,
+            grid_fraction,
+        )  # fmt: skip
+    elif method == "polyhedron":
         below, outside, overflow = _polyhedron_weights(
             pos, r, *common, cell_index, weight, count, grid_fraction
         )
