@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "pack": ("erodem.specimen.cli", "generate a specimen at a target porosity, in equilibrium"),
     "report": ("erodem.commands.report", "figures and report.md of a run"),
     "assess": ("erodem.assess.cli", "internal-stability criteria of a grading curve"),
+    "sweep": ("erodem.sweep.cli", "ensembles and parameter sweeps on Dask, with bootstrap intervals"),
 }
 
 

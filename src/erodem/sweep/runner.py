@@ -1,0 +1,330 @@
+"""Run a sweep on Dask (``dask.distributed``): a local cluster, or any scheduler address.
+
+The graph is two kinds of tasks: ``pack-<hash>`` packs one specimen into
+``DIR/specimens/<hash>.h5`` (one task per distinct packing input, however many runs
+share it), and ``run-<point>-<seed>`` runs one scenario into ``DIR/runs/<point>-<seed>/``,
+depending on its specimen's task. Dask does all the scheduling, the retrying and the
+bookkeeping of dead workers:
+
+- an exception raised by a task is retried ``retries`` times (``Client.submit(retries=)``);
+- a task whose worker dies is rescheduled on another worker until it has been on
+  ``distributed.scheduler.allowed-failures`` dead workers (set to ``retries`` for the
+  local cluster), then fails with ``KilledWorker``.
+
+Either way a task that finally fails is recorded as a ``failed`` row with its error,
+and the sweep goes on. The client appends one row to ``DIR/results.csv`` as each run
+finishes (:mod:`erodem.sweep.results`), then writes ``summary.csv`` and ``report.md``.
+
+The sweep folder must be visible at the same path on every worker (a shared file
+system, as on any cluster): the workers write the run folders and the specimen cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from erodem.sweep import tasks as _tasks
+from erodem.sweep.errors import SweepError, SweepFailed
+from erodem.sweep.results import STATUS_FAILED, STATUS_OK, ResultsTable, read_rows
+from erodem.sweep.spec import SweepSpec
+
+#: retries of a task that raised, and dead workers a task may see, before it is failed
+DEFAULT_RETRIES = 2
+#: dashboard of the local cluster (``:0``: any free port)
+DEFAULT_DASHBOARD_ADDRESS = ":8787"
+#: seconds to wait for a scheduler given by address
+SCHEDULER_CONNECT_TIMEOUT_S = 30
+#: characters of the folder token in task keys (two sweeps on one scheduler never share a key)
+KEY_TOKEN_CHARS = 8
+
+RESULTS = "results.csv"
+SUMMARY = "summary.csv"
+REPORT = "report.md"
+SWEEP_RECORD = "sweep.json"
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did."""
+
+    out_dir: Path
+    runs: int  # runs in the sweep
+    already: int  # runs already in results.csv when it started (--resume)
+    submitted: int  # runs submitted to Dask this time
+    ok: int  # rows with status ok (all sessions)
+    failed: int  # rows with status failed (all sessions)
+    specimens_packed: int  # specimens packed this time (cache misses)
+    wall_time_s: float
+    dashboard: str | None = None
+    task_times_s: list = field(default_factory=list)  # worker-side wall time of each task run now
+
+    @property
+    def results(self) -> Path:
+        return self.out_dir / RESULTS
+
+    @property
+    def summary(self) -> Path:
+        return self.out_dir / SUMMARY
+
+    @property
+    def report(self) -> Path:
+        return self.out_dir / REPORT
+
+
+def default_workers(threads_per_run: int) -> int:
+    """Local workers: the machine's cores / threads per run (at least 1)."""
+    return max(1, (os.cpu_count() or 1) // threads_per_run)
+
+
+def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
+              scheduler: str | None = None, client=None, resume: bool = False,
+              retry_failed: bool = False, retries: int = DEFAULT_RETRIES, progress: bool = True,
+              dashboard_address: str | None = DEFAULT_DASHBOARD_ADDRESS, runner=None,
+              echo=print) -> SweepOutcome:
+    """Run the sweep ``spec`` into ``out_dir`` and aggregate it.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        A validated sweep (:func:`erodem.sweep.load_sweep`).
+    out_dir : path
+        The sweep folder: ``results.csv``, ``summary.csv``, ``report.md``, ``runs/``,
+        ``specimens/``, ``figures/``, ``sweep.json``.
+    workers : int, optional
+        Workers of the local cluster (default: cores / ``threads_per_run``).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``) instead of a local cluster.
+    client : distributed.Client, optional
+        An existing client to use (it is left open).
+    resume : bool
+        Continue the sweep in ``out_dir``: runs with a row in ``results.csv`` are skipped.
+    retry_failed : bool
+        With ``resume``: drop the ``failed`` rows first and run those again.
+    retries : int
+        Retries of a task that raised an exception; for the local cluster also the
+        dead workers a task may see (``distributed.scheduler.allowed-failures``).
+    progress : bool
+        A progress bar over the runs.
+    dashboard_address : str or None
+        Dashboard of the local cluster (None: no dashboard).
+    runner : callable, optional
+        The task function (default :func:`erodem.sweep.tasks.run_point`); it must be
+        importable on the workers and have its signature and result.
+    echo : callable
+        Where the status lines go.
+
+    Raises
+    ------
+    SweepError
+        The folder holds another sweep, or the options cannot be used (nothing is run).
+    SweepFailed
+        The sweep itself failed (the scheduler was lost); the rows so far are kept.
+    """
+    start = time.perf_counter()
+    out = Path(out_dir)
+    if retries < 0:
+        raise SweepError(f"retries = {retries}: must be >= 0")
+    if workers is not None and workers < 1:
+        raise SweepError(f"--workers = {workers}: must be >= 1")
+    if scheduler is not None and workers is not None:
+        raise SweepError("--workers sets the size of the local cluster; a scheduler given by "
+                         "--scheduler has its own workers (start them with `dask worker`)")
+    if retry_failed and not resume:
+        raise SweepError("--retry-failed continues a sweep: give it with --resume")
+    _prepare_folder(out, spec, resume)
+    table = ResultsTable(out / RESULTS, spec.keys).open()
+    try:
+        if retry_failed:
+            dropped = table.drop(STATUS_FAILED)
+            if dropped:
+                echo(f"erodem sweep: {dropped} failed run(s) will be run again")
+        pending = [t for t in spec.tasks if not table.done(t.point, t.seed)]
+        already = len(spec.tasks) - len(pending)
+        packed, dashboard, times = 0, None, []
+        if pending:
+            packed, dashboard, times = _execute(spec, out, pending, table, already,
+                                                workers=workers, scheduler=scheduler, client=client,
+                                                retries=retries, progress=progress,
+                                                dashboard_address=dashboard_address,
+                                                runner=runner or _tasks.run_point, echo=echo)
+        else:
+            echo(f"erodem sweep: all {len(spec.tasks)} runs are already in {out / RESULTS}")
+    finally:
+        table.close()
+    rows = read_rows(out / RESULTS)
+    aggregate(spec, out, rows)
+    return SweepOutcome(out_dir=out, runs=len(spec.tasks), already=already, submitted=len(pending),
+                        ok=sum(r["status"] == STATUS_OK for r in rows),
+                        failed=sum(r["status"] == STATUS_FAILED for r in rows),
+                        specimens_packed=packed, wall_time_s=time.perf_counter() - start,
+                        dashboard=dashboard, task_times_s=times)
+
+
+def aggregate(spec: SweepSpec, out: Path, rows: list[dict] | None = None) -> None:
+    """Write ``summary.csv`` and ``report.md`` from ``results.csv``."""
+    from erodem.sweep.report import write_report
+    from erodem.sweep.stats import summarise, write_summary
+
+    rows = read_rows(out / RESULTS) if rows is None else rows
+    summary = summarise(rows, {p.id: p.values for p in spec.points}, spec.keys)
+    write_summary(out / SUMMARY, summary, spec.keys)
+    write_report(out, spec, rows, summary)
+
+
+# ------------------------------------------------------------------ folder
+def _prepare_folder(out: Path, spec: SweepSpec, resume: bool) -> None:
+    record = out / SWEEP_RECORD
+    desc = spec.describe()
+    if record.exists():
+        try:
+            old = json.loads(record.read_text())
+        except (OSError, ValueError):
+            old = {}
+        if not resume:
+            raise SweepError(f"{out} already holds a sweep ({record}): give --resume to continue "
+                             f"it, or choose another -o folder")
+        if old.get("fingerprint") != desc["fingerprint"]:
+            raise SweepError(
+                f"--resume: {out} holds a different sweep (its runs' scenarios differ from "
+                f"{spec.path} with base {spec.base_path}); choose another -o folder"
+            )
+    elif (out / RESULTS).exists():
+        raise SweepError(f"{out} has a {RESULTS} but no {SWEEP_RECORD}: not a sweep folder of "
+                         f"this version; choose another -o folder")
+    try:
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        (out / "specimens").mkdir(exist_ok=True)
+        tmp = out / f".{SWEEP_RECORD}.tmp"
+        tmp.write_text(json.dumps(desc, indent=2, default=str))
+        os.replace(tmp, record)
+        (out / "sweep.toml").write_text(spec.text)
+    except OSError as err:
+        raise SweepError(f"-o {out}: cannot write the sweep folder: {err}") from None
+
+
+# ------------------------------------------------------------------ Dask
+@contextmanager
+def _connect(*, workers, scheduler, client, retries, dashboard_address, threads_per_run):
+    if client is not None:
+        yield client
+        return
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            c = Client(scheduler, timeout=SCHEDULER_CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as err:
+            raise SweepError(f"--scheduler {scheduler}: cannot reach the scheduler: {err}") from None
+        try:
+            yield c
+        finally:
+            c.close()
+        return
+    n = workers or default_workers(threads_per_run)
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard_address)
+    try:
+        c = Client(cluster)
+        try:
+            yield c
+        finally:
+            c.close()
+    finally:
+        cluster.close()
+
+
+def _execute(spec, out, pending, table, already, *, workers, scheduler, client, retries,
+             progress, dashboard_address, runner, echo):
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    token = hashlib.sha256(str(out.resolve()).encode()).hexdigest()[:KEY_TOKEN_CHARS]
+    hashes = {t.specimen_hash for t in pending if t.specimen_hash is not None}
+    cached = {h for h in hashes if (out / "specimens" / f"{h}.h5").exists()}
+    with _connect(workers=workers, scheduler=scheduler, client=client, retries=retries,
+                  dashboard_address=dashboard_address, threads_per_run=spec.threads_per_run) as c:
+        dashboard = _dashboard(c)
+        n_workers = len(c.scheduler_info().get("workers", {}))
+        echo(f"erodem sweep: {len(spec.tasks)} runs ({len(spec.points)} point(s) x {spec.replicates} "
+             f"replicate(s)), {already} already done, {len(pending)} to run; "
+             f"{len(hashes) - len(cached)} specimen(s) to pack, {len(cached)} cached; "
+             f"{n_workers} worker(s)" + ("" if n_workers else
+                                        " (the tasks wait until `dask worker` connects one)"))
+        echo(f"erodem sweep: Dask dashboard: {dashboard or 'not available'}")
+        packs = {}
+        for t in pending:
+            h = t.specimen_hash
+            if h is not None and h not in packs:
+                request = {"doc": t.doc, "hash": h, "path": str(out / "specimens" / f"{h}.h5")}
+                packs[h] = c.submit(_tasks.pack_specimen, request, key=f"pack-{h}-{token}",
+                                    retries=retries, pure=False)
+        futures = {}
+        for t in pending:
+            payload = {"point": t.point, "seed": t.seed, "run_dir": str(out / "runs" / t.run_id),
+                       "scenario_text": t.scenario_text, "doc": t.doc, "base_dir": str(spec.base_dir)}
+            f = c.submit(runner, payload, packs.get(t.specimen_hash), key=f"run-{t.run_id}-{token}",
+                         retries=retries, pure=False)
+            futures[f.key] = (f, t)
+        bar = tqdm(total=len(spec.tasks), initial=already, unit="run", desc="sweep",
+                   disable=not progress, dynamic_ncols=True)
+        times = []
+        try:
+            for f in as_completed([f for f, _ in futures.values()]):
+                _, t = futures[f.key]
+                row = _row_of(f, t, retries)
+                if row is None:
+                    raise SweepFailed(f"run {t.run_id} was cancelled: the scheduler or the client "
+                                      f"was lost; rerun with --resume")
+                row.update({k: spec.point(t.point).values.get(k) for k in spec.keys})
+                if table.append(row):
+                    bar.update(1)
+                if row["status"] == STATUS_OK:
+                    times.append(float(row["wall_time_s"]))
+                bar.set_postfix_str(f"{t.run_id}: {row['status']}", refresh=False)
+                f.release()
+        finally:
+            bar.close()
+        packed = 0
+        for h, f in packs.items():
+            if f.status == "finished":
+                r = f.result()
+                packed += bool(r.get("ok") and r.get("packed"))
+    return packed, dashboard, times
+
+
+def _row_of(future, task, retries) -> dict | None:
+    """The results row of a finished or erred future (None: it was cancelled)."""
+    if future.status == "finished":
+        return dict(future.result())
+    if future.status == "cancelled":
+        return None
+    try:
+        exc = future.exception()
+    except Exception as err:  # noqa: BLE001 - a cancelled future raises here
+        if type(err).__name__ == "CancelledError":
+            return None
+        exc = err
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        why = f"its worker died on every try (distributed.scheduler.allowed-failures): {exc}"
+    else:
+        why = f"{name}: {exc} (after {retries} retries)"
+    return {"point": task.point, "seed": task.seed, "status": STATUS_FAILED,
+            "initiation_gradient": None, "skeleton_deformation_gradient": None,
+            "final_mass_loss_percent": None, "wall_time_s": None, "worker": "", "error": why}
+
+
+def _dashboard(client) -> str | None:
+    try:
+        link = client.dashboard_link
+    except (KeyError, AttributeError):
+        return None
+    return link or None

@@ -1,0 +1,226 @@
+"""What a Dask worker runs: pack a specimen into the cache, run one scenario.
+
+Both functions take and return plain dicts (cheap to send, readable in the dashboard)
+and are idempotent, so that Dask may run them again after a worker dies:
+
+- :func:`pack_specimen` returns at once when the cached file exists; a new one is
+  written under a temporary name and moved into place, so a killed packing never
+  leaves a half-written cache entry.
+- :func:`run_point` returns the recorded result when the run folder already holds a
+  completed run of the same scenario; after a kill it resumes from the run's last
+  checkpoint (the same state an uninterrupted run had, on the same thread count) or,
+  without one, starts the run afresh.
+
+Failures that would repeat on any worker (an invalid scenario, a packing or run that
+blows up) are returned as a ``failed`` result with the diagnosis; anything else raises,
+and Dask retries it (``retries=``) on a worker of its choice.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import time
+import uuid
+from pathlib import Path
+
+#: the files of a run folder that survive a fresh restart of the run
+KEEP_ON_RESTART = ("attempts.log",)
+#: the run folder's record of the finished task (written last)
+TASK_RECORD = "sweep-task.json"
+
+
+def worker_name() -> str:
+    """The Dask worker's address, or ``local:<host>:<pid>`` outside a worker."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"local:{socket.gethostname()}:{os.getpid()}"
+
+
+# ------------------------------------------------------------------ packing
+def pack_specimen(request: dict) -> dict:
+    """Pack the specimen of ``request["doc"]`` into ``request["path"]`` unless it is there.
+
+    Parameters
+    ----------
+    request : dict
+        ``doc`` (a scenario document), ``path`` (the cache file, ``<hash>.h5``),
+        ``hash``.
+
+    Returns
+    -------
+    dict
+        ``ok``; with ``ok``: ``path``, ``packed`` (False: found in the cache),
+        ``converged``, ``note``, ``wall_time_s``; without: ``error``.
+    """
+    path = Path(request["path"])
+    start = time.perf_counter()
+    if path.exists():
+        return {"ok": True, "path": str(path), "packed": False, **_sidecar(path),
+                "wall_time_s": 0.0}
+    from erodem.config.scenario import ScenarioError, load_scenario
+    from erodem.engine import BlowUpError, TimestepError
+    from erodem.specimen import DemSettings, SampleSpec, SpecimenError, generate
+    from erodem.specimen.io import save_specimen
+
+    try:
+        sc = load_scenario(request["doc"])
+        spec = SampleSpec.from_scenario(sc.to_toml_dict())
+        # the settings the run driver packs with (erodem.simulation.Simulation._specimen)
+        dem = DemSettings(timestep=sc.dem.timestep, effective_modulus=sc.dem.effective_modulus,
+                          stiffness_ratio=sc.dem.stiffness_ratio, friction=sc.dem.friction,
+                          wall_friction=sc.dem.wall_friction)
+        specimen = generate(spec, dem=dem, threads=sc.dem.threads)
+    except (ScenarioError, SpecimenError, BlowUpError, TimestepError) as err:
+        return {"ok": False, "error": f"packing the specimen failed: {err}"}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex}.tmp.h5")
+    save_specimen(specimen, tmp)
+    report = specimen.report
+    side = {"hash": request.get("hash"), "converged": bool(report.converged),
+            "note": str(getattr(report, "note", "") or ""), "grains": int(specimen.state.n),
+            "packed_by": worker_name(), "wall_time_s": time.perf_counter() - start,
+            "seed": sc.seed, "sample": sc.to_toml_dict()["sample"]}
+    _atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
+    os.replace(tmp, path)
+    return {"ok": True, "path": str(path), "packed": True, "converged": side["converged"],
+            "note": side["note"], "wall_time_s": side["wall_time_s"]}
+
+
+def _sidecar(path: Path) -> dict:
+    try:
+        side = json.loads(path.with_suffix(".json").read_text())
+        return {"converged": bool(side.get("converged", True)), "note": side.get("note", "")}
+    except (OSError, ValueError):
+        return {"converged": True, "note": ""}
+
+
+# ------------------------------------------------------------------ running
+def run_point(task: dict, specimen: dict | None) -> dict:
+    """Run one scenario into ``task["run_dir"]``; returns its results-table row.
+
+    Parameters
+    ----------
+    task : dict
+        ``point``, ``seed``, ``run_dir``, ``scenario_text`` (TOML of the run),
+        ``doc`` (the same as a dict), ``base_dir`` (for relative paths in it).
+    specimen : dict or None
+        The result of :func:`pack_specimen` (None when the scenario loads a file).
+
+    Returns
+    -------
+    dict
+        ``point``, ``seed``, ``status`` ("ok" / "failed"), ``initiation_gradient``,
+        ``skeleton_deformation_gradient``, ``final_mass_loss_percent``, ``wall_time_s``
+        (this task on its worker [s]), ``worker``, ``error``.
+    """
+    start = time.perf_counter()
+    worker = worker_name()
+    run_dir = Path(task["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / "attempts.log", "a") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {worker}\n")
+    text = task["scenario_text"]
+
+    done = _finished(run_dir, text)
+    if done is not None:
+        return _row(task, done, worker, done.get("_task_wall_time_s", done.get("wall_time_s", 0.0)))
+    if specimen is not None and not specimen.get("ok", False):
+        return _failed(task, specimen.get("error", "packing failed"), worker, start)
+
+    from erodem.config.scenario import ScenarioError, load_scenario
+    from erodem.engine import BlowUpError, TimestepError
+    from erodem.simulation import RunError, Simulation
+    from erodem.specimen import SpecimenError
+
+    try:
+        sc = load_scenario(task["doc"])
+    except ScenarioError as err:
+        return _failed(task, str(err), worker, start)
+    physics = (RunError, BlowUpError, TimestepError, ScenarioError, SpecimenError)
+    same = (run_dir / "scenario.toml").exists() and (run_dir / "scenario.toml").read_text() == text
+    resume = same and (run_dir / "checkpoint.h5").exists()
+    summary = None
+    if resume:  # a previous attempt was killed after a checkpoint: continue from it
+        try:
+            sim = Simulation(sc, run_dir, scenario_text=text, base_dir=Path(task["base_dir"]))
+            summary = sim.run(resume=True, progress=False)
+        except RunError as err:
+            if not str(err).startswith("checkpoint"):
+                return _failed(task, str(err), worker, start)
+            summary = None  # an unusable checkpoint: start afresh below
+        except physics as err:
+            return _failed(task, str(err), worker, start)
+        except (OSError, KeyError):  # a checkpoint file that cannot be read: start afresh
+            summary = None
+    if summary is None:
+        _clear(run_dir)
+        if specimen is not None:
+            shutil.copyfile(specimen["path"], run_dir / "specimen.h5")
+        try:
+            sim = Simulation(sc, run_dir, scenario_text=text, base_dir=Path(task["base_dir"]))
+            summary = sim.run(progress=False)
+        except physics as err:
+            return _failed(task, str(err), worker, start)
+    wall = time.perf_counter() - start
+    _atomic_write(run_dir / TASK_RECORD, json.dumps(
+        {"point": task["point"], "seed": task["seed"], "worker": worker, "wall_time_s": wall}, indent=2))
+    return _row(task, summary, worker, wall)
+
+
+def _finished(run_dir: Path, text: str) -> dict | None:
+    """The summary of a completed run of the same scenario in ``run_dir``, else None."""
+    try:
+        if (run_dir / "scenario.toml").read_text() != text:
+            return None
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if summary.get("status") != "completed":
+        return None
+    try:
+        summary["_task_wall_time_s"] = json.loads((run_dir / TASK_RECORD).read_text())["wall_time_s"]
+    except (OSError, ValueError, KeyError):
+        pass
+    return summary
+
+
+def _clear(run_dir: Path) -> None:
+    """Empty a run folder (what a killed attempt left) but keep the attempts log."""
+    for p in run_dir.iterdir():
+        if p.name in KEEP_ON_RESTART:
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+def _row(task: dict, summary: dict, worker: str, wall: float) -> dict:
+    return {
+        "point": task["point"], "seed": task["seed"], "status": "ok",
+        "initiation_gradient": summary.get("initiation_gradient"),
+        "skeleton_deformation_gradient": summary.get("skeleton_deformation_gradient"),
+        "final_mass_loss_percent": summary.get("final_mass_loss_percent"),
+        "wall_time_s": float(wall), "worker": worker, "error": "",
+    }
+
+
+def _failed(task: dict, error: str, worker: str, start: float) -> dict:
+    return {
+        "point": task["point"], "seed": task["seed"], "status": "failed",
+        "initiation_gradient": None, "skeleton_deformation_gradient": None,
+        "final_mass_loss_percent": None, "wall_time_s": time.perf_counter() - start,
+        "worker": worker, "error": str(error),
+    }
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
