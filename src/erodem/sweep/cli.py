@@ -34,8 +34,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume: run the failed runs again")
     parser.add_argument("--retries", type=int, default=DEFAULT_RETRIES, metavar="N",
-                        help=f"retries of a task that raised, and dead workers a task may see "
-                             f"(local cluster) before it is recorded as failed (default {DEFAULT_RETRIES})")
+                        help=f"retries of a task that raised before it is recorded as failed "
+                             f"(default {DEFAULT_RETRIES}); a task whose worker died is retried "
+                             f"by Dask's distributed.scheduler.allowed-failures (default 3)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -7,9 +7,11 @@ depending on its specimen's task. Dask does all the scheduling, the retrying and
 bookkeeping of dead workers:
 
 - an exception raised by a task is retried ``retries`` times (``Client.submit(retries=)``);
-- a task whose worker dies is rescheduled on another worker until it has been on
-  ``distributed.scheduler.allowed-failures`` dead workers (set to ``retries`` for the
-  local cluster), then fails with ``KilledWorker``.
+- a task whose worker dies is rescheduled on another worker until more than
+  ``distributed.scheduler.allowed-failures`` workers (Dask's default: 3) have died while
+  it was assigned to them, then fails with ``KilledWorker``. It is the scheduler's
+  setting: for the local cluster the Dask configuration of this process
+  (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=5``), for a remote scheduler its own.
 
 Either way a task that finally fails is recorded as a ``failed`` row with its error,
 and the sweep goes on. The client appends one row to ``DIR/results.csv`` as each run
@@ -34,7 +36,7 @@ from erodem.sweep.errors import SweepError, SweepFailed
 from erodem.sweep.results import STATUS_FAILED, STATUS_OK, ResultsTable, read_rows
 from erodem.sweep.spec import SweepSpec
 
-#: retries of a task that raised, and dead workers a task may see, before it is failed
+#: retries of a task that raised before it is recorded as failed
 DEFAULT_RETRIES = 2
 #: dashboard of the local cluster (``:0``: any free port)
 DEFAULT_DASHBOARD_ADDRESS = ":8787"
@@ -107,8 +109,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     retry_failed : bool
         With ``resume``: drop the ``failed`` rows first and run those again.
     retries : int
-        Retries of a task that raised an exception; for the local cluster also the
-        dead workers a task may see (``distributed.scheduler.allowed-failures``).
+        Retries of a task that raised an exception (a task whose worker died is
+        rescheduled by Dask's ``distributed.scheduler.allowed-failures``).
     progress : bool
         A progress bar over the runs.
     dashboard_address : str or None
@@ -210,11 +212,10 @@ def _prepare_folder(out: Path, spec: SweepSpec, resume: bool) -> None:
 
 # ------------------------------------------------------------------ Dask
 @contextmanager
-def _connect(*, workers, scheduler, client, retries, dashboard_address, threads_per_run):
+def _connect(*, workers, scheduler, client, dashboard_address, threads_per_run):
     if client is not None:
         yield client
         return
-    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -228,9 +229,8 @@ def _connect(*, workers, scheduler, client, retries, dashboard_address, threads_
             c.close()
         return
     n = workers or default_workers(threads_per_run)
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard_address)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=dashboard_address)
     try:
         c = Client(cluster)
         try:
@@ -249,7 +249,7 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
     token = hashlib.sha256(str(out.resolve()).encode()).hexdigest()[:KEY_TOKEN_CHARS]
     hashes = {t.specimen_hash for t in pending if t.specimen_hash is not None}
     cached = {h for h in hashes if (out / "specimens" / f"{h}.h5").exists()}
-    with _connect(workers=workers, scheduler=scheduler, client=client, retries=retries,
+    with _connect(workers=workers, scheduler=scheduler, client=client,
                   dashboard_address=dashboard_address, threads_per_run=spec.threads_per_run) as c:
         dashboard = _dashboard(c)
         n_workers = len(c.scheduler_info().get("workers", {}))
