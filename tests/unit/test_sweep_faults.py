@@ -179,3 +179,27 @@ def test_a_folder_holding_another_sweep_is_refused(tmp_path):
     other = _file_sweep(tmp_path, 'replicates = 2\n[[points]]\nname = "ok"\n')
     with pytest.raises(SweepError, match="holds a different sweep"):
         run_sweep(other, out, resume=True, progress=False, runner=stub_run, echo=lambda *_: None)
+
+
+def hold_run_lock(run_dir, seconds):
+    """Hold the run-folder lock of erodem.sweep.tasks for ``seconds``; (enter, exit) times."""
+    from erodem.sweep.tasks import _run_lock
+
+    with _run_lock(Path(run_dir)):
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        return t0, time.monotonic()
+
+
+def test_two_tasks_on_one_run_folder_never_overlap(tmp_path):
+    # a resumed sweep's task and a still-running task of the killed sweep, on a remote cluster
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=3, threads_per_worker=1, processes=False, dashboard_address=None) as c, \
+            Client(c) as client:
+        a = client.submit(hold_run_lock, str(tmp_path / "p000-1"), 0.5, pure=False)
+        b = client.submit(hold_run_lock, str(tmp_path / "p000-1"), 0.5, pure=False)
+        other = client.submit(hold_run_lock, str(tmp_path / "p001-1"), 0.5, pure=False)
+        (a0, a1), (b0, b1), (o0, o1) = client.gather([a, b, other])
+    assert a1 <= b0 or b1 <= a0  # one after the other
+    assert min(a1, b1) > o0  # another folder's run was not held up

@@ -292,11 +292,9 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
                 f.release()
         finally:
             bar.close()
-        packed = 0
-        for h, f in packs.items():
-            if f.status == "finished":
-                r = f.result()
-                packed += bool(r.get("ok") and r.get("packed"))
+        # counted from the cache, not from the pack results: a pack task whose worker
+        # died after it finished is recomputed by Dask and then finds its own file
+        packed = sum((out / "specimens" / f"{h}.h5").exists() for h in hashes - cached)
     return packed, dashboard, times
 
 
@@ -323,8 +321,10 @@ def _row_of(future, task, retries) -> dict | None:
 
 
 def _dashboard(client) -> str | None:
+    """The dashboard's address, or None when the scheduler runs none."""
     try:
-        link = client.dashboard_link
+        if "dashboard" not in client.scheduler_info().get("services", {}):
+            return None
+        return client.dashboard_link or None
     except (KeyError, AttributeError):
         return None
-    return link or None

@@ -24,6 +24,7 @@ import shutil
 import socket
 import time
 import uuid
+from contextlib import contextmanager
 from pathlib import Path
 
 #: the files of a run folder that survive a fresh restart of the run
@@ -119,6 +120,35 @@ def run_point(task: dict, specimen: dict | None) -> dict:
         ``skeleton_deformation_gradient``, ``final_mass_loss_percent``, ``wall_time_s``
         (this task on its worker [s]), ``worker``, ``error``.
     """
+    with _run_lock(Path(task["run_dir"])):
+        return _run_point(task, specimen)
+
+
+@contextmanager
+def _run_lock(run_dir: Path):
+    """Hold the scheduler's lock of this run folder while the run writes it.
+
+    After a sweep process is killed, a remote cluster finishes the task it was running
+    (a Python thread cannot be stopped) while ``--resume`` may start the same run
+    again: the second waits here, then finds the finished run. Outside a Dask worker
+    (a run called directly) there is nothing to coordinate with.
+    """
+    try:
+        from distributed import Lock, get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        yield
+        return
+    lock = Lock(name=f"erodem-run:{run_dir.resolve()}")
+    lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def _run_point(task: dict, specimen: dict | None) -> dict:
     start = time.perf_counter()
     worker = worker_name()
     run_dir = Path(task["run_dir"])
