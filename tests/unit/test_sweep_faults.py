@@ -203,3 +203,28 @@ def test_two_tasks_on_one_run_folder_never_overlap(tmp_path):
         (a0, a1), (b0, b1), (o0, o1) = client.gather([a, b, other])
     assert a1 <= b0 or b1 <= a0  # one after the other
     assert min(a1, b1) > o0  # another folder's run was not held up
+
+
+def test_a_sweep_on_a_scheduler_given_by_address(tmp_path, monkeypatch):
+    # the scheduler of a cluster started elsewhere (`dask scheduler` + `dask worker`)
+    from distributed import LocalCluster
+
+    spec = _file_sweep(tmp_path, 'replicates = 3\n')
+    out = tmp_path / "out"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        outcome = run_sweep(spec, out, scheduler=c.scheduler_address, progress=False, runner=stub_run,
+                            echo=lambda *_: None)
+    assert (outcome.ok, outcome.failed, outcome.submitted) == (3, 0, 3)
+    rows = read_rows(out / "summary.csv")
+    assert rows[0]["initiation_gradient_mean"] == "1.0"  # 0.5 x seeds 1, 2, 3
+    assert rows[0]["initiation_gradient_std"] == "0.5"
+    from erodem.sweep import SweepError, runner
+
+    monkeypatch.setattr(runner, "SCHEDULER_CONNECT_TIMEOUT_S", 1)
+    with pytest.raises(SweepError, match="cannot reach the scheduler"):
+        run_sweep(spec, tmp_path / "out2", scheduler="tcp://127.0.0.1:9", progress=False,
+                  runner=stub_run, echo=lambda *_: None)
+    # nothing was recorded there, so the same folder is taken again without --resume
+    again = run_sweep(spec, tmp_path / "out2", workers=1, progress=False, dashboard_address=None,
+                      runner=stub_run, echo=lambda *_: None)
+    assert again.ok == 3

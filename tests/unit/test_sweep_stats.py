@@ -57,6 +57,18 @@ def test_large_sample_matches_the_normal_theory_interval():
     assert 0.5 * (hi - lo) == pytest.approx(half, rel=0.05)
 
 
+def test_small_sample_coverage_is_below_nominal_as_documented():
+    # docs/sweeps.md: the percentile interval of n = 5 normal replicates covers the true mean
+    # ~85 % of the time, not 95 % (normal quantiles and a sqrt((n-1)/n) standard error)
+    rng = np.random.default_rng(1)
+    trials, n = 1000, 5
+    hits = 0
+    for k in range(trials):
+        lo, hi = bootstrap_ci(rng.normal(0.0, 1.0, n), resamples=2000, seed=k)
+        hits += lo <= 0.0 <= hi
+    assert 0.81 <= hits / trials <= 0.89  # +-3 binomial standard errors (0.011) around 0.85
+
+
 def test_bootstrap_is_reproducible_and_ignores_nan_and_needs_two_values():
     x = [1.0, 2.0, 4.0, 8.0, 16.0]
     assert bootstrap_ci(x) == bootstrap_ci(x + [float("nan")])

@@ -83,7 +83,8 @@ class ResultsTable:
             text = self.path.read_text()
             complete = text if text.endswith("\n") or not text else text[: text.rfind("\n") + 1]
             reader = csv.DictReader(io.StringIO(complete))
-            if reader.fieldnames is not None and list(reader.fieldnames) != self.columns:
+            if (reader.fieldnames is not None and list(reader.fieldnames) != self.columns
+                    and complete.count("\n") > 1):
                 raise SweepError(
                     f"{self.path}: its columns {reader.fieldnames} are not this sweep's "
                     f"{self.columns}: it was written by another sweep; use another -o folder"
@@ -98,7 +99,7 @@ class ResultsTable:
                 self._done.add(key)
                 rows.append(r)
             self.rows = rows
-            if complete != text or reader.fieldnames is None:
+            if complete != text or reader.fieldnames is None or list(reader.fieldnames) != self.columns:
                 self._rewrite()
         else:
             self._rewrite()

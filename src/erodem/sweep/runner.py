@@ -183,7 +183,8 @@ def aggregate(spec: SweepSpec, out: Path, rows: list[dict] | None = None) -> Non
 def _prepare_folder(out: Path, spec: SweepSpec, resume: bool) -> None:
     record = out / SWEEP_RECORD
     desc = spec.describe()
-    if record.exists():
+    recorded = (out / RESULTS).exists() and bool(read_rows(out / RESULTS))
+    if record.exists() and recorded:  # a folder without a recorded run holds nothing to lose
         try:
             old = json.loads(record.read_text())
         except (OSError, ValueError):
@@ -196,7 +197,7 @@ def _prepare_folder(out: Path, spec: SweepSpec, resume: bool) -> None:
                 f"--resume: {out} holds a different sweep (its runs' scenarios differ from "
                 f"{spec.path} with base {spec.base_path}); choose another -o folder"
             )
-    elif (out / RESULTS).exists():
+    elif recorded and not record.exists():
         raise SweepError(f"{out} has a {RESULTS} but no {SWEEP_RECORD}: not a sweep folder of "
                          f"this version; choose another -o folder")
     try:
