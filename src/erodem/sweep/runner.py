@@ -24,6 +24,7 @@ system, as on any cluster): the workers write the run folders and the specimen c
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import time
@@ -259,7 +260,10 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
              f"{len(hashes) - len(cached)} specimen(s) to pack, {len(cached)} cached; "
              f"{n_workers} worker(s)" + ("" if n_workers else
                                         " (the tasks wait until `dask worker` connects one)"))
-        echo(f"erodem sweep: Dask dashboard: {dashboard or 'not available'}")
+        hint = ""
+        if dashboard and scheduler is None and client is None and importlib.util.find_spec("bokeh") is None:
+            hint = " (its plots need `pip install bokeh>=3.1`)"
+        echo(f"erodem sweep: Dask dashboard: {dashboard or 'not available'}{hint}")
         packs = {}
         for t in pending:
             h = t.specimen_hash
