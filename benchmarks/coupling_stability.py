@@ -101,15 +101,18 @@ def main(argv=None) -> int:
     status = "ok"
     try:
         for k in range(n_ex):
-            d = model.exchange()
-            eng.run(model.interval)
+            model.advance(n_exchanges=1)
+            d = model.last
             p = model.fields.pressure[active] / d.inlet_pressure if d.inlet_pressure else model.fields.pressure[active]
             speed = np.linalg.norm(s.v, axis=1)
             fine = s.radius <= fine_r * 1.5
             vf = float(speed[fine].max()) if fine.any() else 0.0
             vc = float(speed[~fine].max()) if (~fine).any() else 0.0
-            worst["p_min"] = min(worst["p_min"], float(p.min()))
-            worst["p_max"] = max(worst["p_max"], float(p.max()))
+            if float(p.min()) < worst["p_min"]:
+                worst["p_min"], worst["t_p_min"] = float(p.min()), eng.time
+                worst["cell_p_min"] = [int(c) for c in np.argwhere(active)[int(np.argmin(p))]]
+            if float(p.max()) > worst["p_max"]:
+                worst["p_max"], worst["t_p_max"] = float(p.max()), eng.time
             worst["v_fine"] = max(worst["v_fine"], vf)
             worst["v_coarse"] = max(worst["v_coarse"], vc)
             if (k + 1) % every == 0 or k == n_ex - 1:
@@ -127,6 +130,8 @@ def main(argv=None) -> int:
     quiet = (status == "ok" and worst["p_min"] >= PRESSURE_BOUND[0] and worst["p_max"] <= PRESSURE_BOUND[1]
              and max(worst["v_fine"], worst["v_coarse"]) <= args.speed_bound)
     print(f"wall {wall:.1f} s, {steps / wall:.0f} DEM steps/s, exchange share {model.timers.coupling_share:.1%}")
+    print(f"lowest p' at t = {worst.get('t_p_min', 0) * 1e3:.3f} ms in cell {worst.get('cell_p_min')}, "
+          f"highest at t = {worst.get('t_p_max', 0) * 1e3:.3f} ms")
     print(f"verdict: {'QUIET' if quiet else 'NOT QUIET'}: p'/p_in in [{worst['p_min']:.3f}, {worst['p_max']:.3f}] "
           f"(bound {PRESSURE_BOUND}), fastest fine {worst['v_fine']:.4f} m/s, coarse {worst['v_coarse']:.4f} m/s "
           f"(bound {args.speed_bound}); {status}")

@@ -57,7 +57,7 @@ wall_friction = 0.5
 [fluid]
 cell_size = 4e-3
 headroom = 0.008
-porosity_method = "polyhedron"
+porosity_method = "exact"
 
 [coupling]
 interval = 100
@@ -209,7 +209,9 @@ class Simulation:
                                   mode=sc.fluid.mode)
         self.schedule = GradientSchedule.from_config(sc.loading.gradient)
         self.model = CoupledModel(engine, grid, solver, interval=sc.coupling.interval,
-                                  gradient=self.schedule, method=sc.fluid.porosity_method)
+                                  gradient=self.schedule, method=sc.fluid.porosity_method,
+                                  porosity_rate=sc.coupling.porosity_rate,
+                                  porosity_filter_time=sc.coupling.porosity_filter_time)
         self.specimen = specimen
         self.regions = MeasurementSpheres.for_container(
             self.center, self.container_radius, self.z_bottom, self.sample_height,
@@ -457,11 +459,15 @@ class Simulation:
                 fl = f.create_group("fluid")
                 fl.create_dataset("face_velocity", data=model.solver.face_velocity)
                 fl.create_dataset("porosity", data=model.solver.porosity)
+                if model.solver.pressure is not None:
+                    fl.create_dataset("pressure", data=model.solver.pressure)
                 fl.attrs["time"] = model.solver.time
                 c = f.create_group("coupling")
                 c.attrs["n_exchanges"] = model.n_exchanges
                 c.attrs["clamp_count"] = model.clamp_count
                 c.attrs["clamp_exchanges"] = model.clamp_exchanges
+                if model.fluid_porosity is not None:
+                    c.create_dataset("fluid_porosity", data=model.fluid_porosity)
                 er = model.eroded
                 for name in ("ids", "fraction", "mass", "radius", "time"):
                     c.create_dataset(f"eroded_{name}", data=np.asarray(getattr(er, name)))
@@ -500,8 +506,10 @@ class Simulation:
             fl = f["fluid"]
             model.solver.set_face_velocity(fl["face_velocity"][()])
             model.solver.set_porosity(fl["porosity"][()])
+            model.solver.set_pressure(fl["pressure"][()] if "pressure" in fl else None)
             model.solver._time = float(fl.attrs["time"])
             c = f["coupling"]
+            model.fluid_porosity = c["fluid_porosity"][()] if "fluid_porosity" in c else None
             model.n_exchanges = int(c.attrs["n_exchanges"])
             model.clamp_count = int(c.attrs["clamp_count"])
             model.clamp_exchanges = int(c.attrs["clamp_exchanges"])

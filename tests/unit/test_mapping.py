@@ -79,7 +79,8 @@ def test_polyhedron_weights_match_naive_reference():
     assert np.allclose(w.weight.sum(axis=1)[inside], 1.0, atol=1e-14)
     assert np.all(w.cell_index[~inside] == -1)
     # a coarse grain spans 3 cells per axis when centred in a cell
-    centred = grain_cell_weights(g, np.array([[g.x0 + 1.5 * g.cell_size, g.y0 + 1.5 * g.cell_size, 0.0125]]), np.array([COARSE_R]))
+    centred = grain_cell_weights(g, np.array([[g.x0 + 1.5 * g.cell_size, g.y0 + 1.5 * g.cell_size, 0.0125]]),
+                                 np.array([COARSE_R]), "polyhedron")
     assert centred.count[0] == 27
 
 
@@ -96,12 +97,13 @@ def test_centroid_weights_and_exact_solid_volume():
     assert cell_solid_volume(w, vol).sum() == pytest.approx(vol[below_top].sum(), rel=SUM_RTOL)
 
 
-def test_polyhedron_solid_volume_sums_to_total():
+@pytest.mark.parametrize("method", ["exact", "polyhedron"])
+def test_solid_volume_sums_to_total(method):
     g = _grid()
     rng = np.random.default_rng(2)
     pos, r = _grains(g, 500, rng)
     pos[:, 2] = np.minimum(pos[:, 2], g.z_outlet - r - 1e-6)  # all wholly inside the grid
-    w = grain_cell_weights(g, pos, r)
+    w = grain_cell_weights(g, pos, r, method)
     vol = sphere_volume(r)
     assert cell_solid_volume(w, vol).sum() == pytest.approx(vol.sum(), rel=SUM_RTOL)
 
@@ -109,8 +111,9 @@ def test_polyhedron_solid_volume_sums_to_total():
 @pytest.mark.parametrize("axis", [0, 2])
 def test_polyhedron_porosity_is_continuous_across_faces(axis):
     """Sweep a coarse grain across cell faces: no porosity jump larger than the bound
-    ``V dz / (2 r V_cell)`` (a 1-D overlap fraction changes by at most dz / 2r per step); the
-    centroid method jumps by ``V / V_cell`` at each face."""
+    ``V dz / (2 r V_cell)`` (a 1-D overlap fraction changes by at most dz / 2r per step), nor,
+    for the exact method, than ``pi r^2 dz / V_cell`` (the sphere's largest cross-section
+    sweeps at most that volume across a face); the centroid method jumps by ``V / V_cell``."""
     g = _grid()
     h = g.cell_size
     r = np.array([COARSE_R])
@@ -119,7 +122,7 @@ def test_polyhedron_porosity_is_continuous_across_faces(axis):
     dz = h / 97.0
     bound = vol * dz / (2.0 * r[0] * g.cell_volume) * (1.0 + 1e-9)
     prev = {}
-    jumps = {"polyhedron": 0.0, "centroid": 0.0}
+    jumps = {"exact": 0.0, "polyhedron": 0.0, "centroid": 0.0}
     for step in range(2 * 97):
         p = start.copy()
         p[axis] += step * dz
@@ -131,22 +134,30 @@ def test_polyhedron_porosity_is_continuous_across_faces(axis):
                 jumps[method] = max(jumps[method], np.max(np.abs(por - prev[method])))
             prev[method] = por
     assert jumps["polyhedron"] <= bound
+    assert 0.0 < jumps["exact"] <= np.pi * r[0] ** 2 * dz / g.cell_volume * (1.0 + 1e-6)
     assert jumps["centroid"] > 0.5 * vol / g.cell_volume
 
 
-def test_grain_leaving_through_outlet_is_continuous():
+@pytest.mark.parametrize("method", ["exact", "polyhedron"])
+def test_grain_leaving_through_outlet_is_continuous(method):
     g = _grid()
     r = np.array([COARSE_R])
     vol = sphere_volume(r)
     dz = 4e-5
     last = None
     for z in np.arange(g.z_outlet - 2 * r[0], g.z_outlet + 1.5 * r[0], dz):
-        w = grain_cell_weights(g, np.array([[0.0, 0.0, z]]), r)
+        w = grain_cell_weights(g, np.array([[0.0, 0.0, z]]), r, method)
         solid = cell_solid_volume(w, vol).sum()
-        expected = vol[0] * np.clip((g.z_outlet - (z - r[0])) / (2 * r[0]), 0.0, 1.0)
+        if method == "polyhedron":  # the cube's part below the outlet
+            expected = vol[0] * np.clip((g.z_outlet - (z - r[0])) / (2 * r[0]), 0.0, 1.0)
+            largest_step = vol[0] * dz / (2 * r[0])
+        else:  # the sphere less its cap above the outlet
+            c = np.clip(g.z_outlet - z, -r[0], r[0])
+            expected = vol[0] - np.pi * (r[0] - c) ** 2 * (2 * r[0] + c) / 3
+            largest_step = np.pi * r[0] ** 2 * dz
         assert solid == pytest.approx(expected, rel=1e-12, abs=1e-18)
         if last is not None:
-            assert abs(solid - last) <= vol[0] * dz / (2 * r[0]) * (1 + 1e-9)
+            assert abs(solid - last) <= largest_step * (1 + 1e-9)
         last = solid
     assert w.count[0] == 0 and w.grid_fraction[0] == 0.0  # wholly above: weight 0
 

@@ -130,6 +130,12 @@ class Fluid(_Section):
 
 class Coupling(_Section):
     interval: Annotated[int, Field(ge=1)] = Field(100, description="DEM steps per fluid step")
+    porosity_rate: Literal["implicit", "exchange", "none"] = Field(
+        "implicit", description="how grain motion enters the fluid's dn/dt (docs/fluid.md section 8)"
+    )
+    porosity_filter_time: NonNegativeFloat | None = Field(
+        None, description="[s] low-pass filter on the porosity the fluid sees; default 5 fluid steps, 0 = off"
+    )
 
 
 class ConstantGradient(_Section):

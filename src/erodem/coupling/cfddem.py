@@ -65,12 +65,26 @@ if TYPE_CHECKING:
 #: DEM steps per fluid step (SPEC section 5: dt = 2e-7 s, dt_f = 2e-5 s).
 DEFAULT_EXCHANGE_INTERVAL = 100
 
-#: How the fluid's storage term ``dn/dt`` is taken (docs/fluid.md section 8):
-#: ``"exchange"`` the change of the grains' cell porosity over the exchange interval;
-#: ``"filtered"`` the fluid sees the grains' porosity through a first-order low-pass filter of
-#: time constant ``porosity_filter_time``; ``"none"`` no storage term (the fluid sees the
-#: current porosity, grains displace no water).
-POROSITY_RATES = ("exchange", "filtered", "none")
+#: How the grains' motion enters the fluid's storage term ``dn/dt`` (docs/fluid.md section 8):
+#: ``"implicit"`` (default) the change of the cell porosity over the exchange interval, plus
+#: the grains' implicit response to the pressure increment in the pressure equation
+#: (:data:`SOLID_RESPONSE_FRACTION`); ``"exchange"`` that change alone (explicit: the
+#: squeeze force on the grains is then unstable where ``(1 - n) beta dt_f / (n^2 rho_s) > 2``);
+#: ``"none"`` no storage term (the fluid sees the current porosity, grains displace no water).
+POROSITY_RATES = ("implicit", "exchange", "none")
+
+#: Default time constant of the low-pass filter on the porosity the fluid sees, in fluid
+#: steps: longer than the contact duration of the seed's coarse grains (~1e-4 s = 5 x 2e-5 s,
+#: docs/fluid.md section 8), so a collision's porosity pulse is not passed on as a pressure
+#: pulse of the water's inertia, and far shorter than erosion or heave (ms to s).
+POROSITY_FILTER_STEPS = 5.0
+
+#: ``"implicit"`` storage: the grains' mean velocity change over one fluid step under a
+#: pressure-gradient force increment held for the step, as a fraction of ``dt_f / rho_s``
+#: times that force per unit solid volume. A velocity that grows linearly from 0 averages
+#: half its end value over the step, and the storage term at the next exchange sees the
+#: mean (the displacement over the step / dt_f): 1/2.
+SOLID_RESPONSE_FRACTION = 0.5
 
 #: Relative slack when turning a duration into a whole number of exchanges, so that
 #: 0.01 s / 2e-5 s = 499.99999999999994 gives 500 exchanges and not 501.
@@ -246,16 +260,17 @@ class CoupledModel:
     gradient : float or callable
         Hydraulic gradient i [-], constant or a schedule ``i(t)`` of time [s] (e.g.
         :class:`erodem.schedules.GradientSchedule`).
-    method : {"polyhedron", "centroid"}
-        Porosity / weight method (SPEC section 3).
+    method : {"exact", "polyhedron", "centroid"}
+        Porosity / weight method (SPEC section 3; docs/fluid.md section 3).
     porosity_floor : float
         Porosity floor [-] (clamped cells are counted in :attr:`clamp_count`).
     drag : {"di_felice", "none"}
         Drag law in the DEM kernel (``"none"``: pressure-gradient force and buoyancy only).
-    porosity_rate : {"exchange", "filtered", "none"}
-        How the fluid's storage term dn/dt is taken (:data:`POROSITY_RATES`).
-    porosity_filter_time : float
-        Time constant [s] of the ``"filtered"`` porosity (default: 5 fluid steps).
+    porosity_rate : {"implicit", "exchange", "none"}
+        How the grains' motion enters the fluid's storage term dn/dt (:data:`POROSITY_RATES`).
+    porosity_filter_time : float, optional
+        Time constant [s] of the first-order low-pass filter on the porosity the fluid sees
+        (default :data:`POROSITY_FILTER_STEPS` fluid steps; 0: no filter).
 
     Notes
     -----
@@ -271,10 +286,10 @@ class CoupledModel:
         *,
         interval: int = DEFAULT_EXCHANGE_INTERVAL,
         gradient: float | Callable[[float], float] = 0.0,
-        method: str = "polyhedron",
+        method: str = "exact",
         porosity_floor: float = POROSITY_FLOOR,
         drag: str = "di_felice",
-        porosity_rate: str = "exchange",
+        porosity_rate: str = "implicit",
         porosity_filter_time: float | None = None,
     ) -> None:
         if porosity_rate not in POROSITY_RATES:
@@ -297,10 +312,10 @@ class CoupledModel:
         self.drag = drag
         self.porosity_rate = porosity_rate
         self.porosity_filter_time = (
-            5.0 * self.fluid_dt if porosity_filter_time is None else float(porosity_filter_time)
+            POROSITY_FILTER_STEPS * self.fluid_dt if porosity_filter_time is None else float(porosity_filter_time)
         )
-        if not self.porosity_filter_time > 0.0:
-            raise ValueError(f"porosity_filter_time = {porosity_filter_time!r}; must be > 0 s")
+        if not self.porosity_filter_time >= 0.0:
+            raise ValueError(f"porosity_filter_time = {porosity_filter_time!r}; must be >= 0 s")
         self._fluid_porosity: np.ndarray | None = None
         self.eroded = ErosionRecord()
         #: total number of cell clamps at the porosity floor, summed over exchanges
@@ -348,6 +363,16 @@ class CoupledModel:
     def porosity(self) -> np.ndarray:
         """Cell porosity of the last exchange [-], (nx, ny, nz) (1 before the first)."""
         return self._porosity
+
+    @property
+    def fluid_porosity(self) -> np.ndarray | None:
+        """Porosity the fluid saw at the last exchange (the grains' through the low-pass
+        filter) [-], (nx, ny, nz); ``None`` before the first exchange."""
+        return self._fluid_porosity
+
+    @fluid_porosity.setter
+    def fluid_porosity(self, value: np.ndarray | None) -> None:
+        self._fluid_porosity = None if value is None else np.array(value, dtype=np.float64).reshape(self.grid.shape)
 
     @property
     def cell_beta(self) -> np.ndarray:
@@ -461,8 +486,13 @@ class CoupledModel:
             self.solver.set_porosity(fluid_n)  # no storage term (at the start: none spurious)
         i_t = self.gradient_at(t)
         p_in = inlet_pressure(i_t, grid.sample_height, rho)
+        solid_response = 0.0
+        if self.porosity_rate == "implicit" and s.n:
+            rho_s = float(s.mass.sum() / volume.sum())
+            solid_response = SOLID_RESPONSE_FRACTION * self.fluid_dt / rho_s
         f = self.solver.step(
-            self.fluid_dt, porosity=fluid_n, beta=beta_c, grain_velocity=vbar_c, inlet_pressure=p_in
+            self.fluid_dt, porosity=fluid_n, beta=beta_c, grain_velocity=vbar_c, inlet_pressure=p_in,
+            solid_response=solid_response,
         )
         self.timers.fluid += _time.perf_counter() - t_fluid
 
@@ -493,8 +523,8 @@ class CoupledModel:
         return self.last
 
     def _porosity_seen_by_fluid(self, porosity: np.ndarray, first: bool) -> np.ndarray:
-        """Cell porosity handed to the fluid step (``porosity_rate``)."""
-        if self.porosity_rate != "filtered" or first or self._fluid_porosity is None:
+        """Cell porosity handed to the fluid step: the grains' through the low-pass filter."""
+        if self.porosity_filter_time == 0.0 or first or self._fluid_porosity is None:
             self._fluid_porosity = porosity
             return porosity
         alpha = self.fluid_dt / (self.porosity_filter_time + self.fluid_dt)

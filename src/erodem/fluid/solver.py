@@ -271,7 +271,7 @@ def _assemble(
     face_left, face_right, face_dir, face_kind, face_area, face_dist, face_band_row,
     nb_ptr, nb_idx, unknown, porosity_new, porosity_old, beta, grain_velocity,
     cell_volume, u_old, rho_over_dt, visc_over_h2, resistance_floor, inv_dt, p_in,
-    ab_t, rhs, u_star, conductance,
+    solid_response, pressure_old, ab_t, rhs, u_star, conductance,
 ):  # fmt: skip
     """Assemble the banded SPD pressure system and the predictor (see module docstring).
 
@@ -329,6 +329,14 @@ def _assemble(
         if kind == 0:
             ml = unknown[cl]
             mr = unknown[cr]
+            if solid_response > 0.0:
+                # implicit solid response to the pressure increment (docs/fluid.md section 8):
+                # solid flux change -(1 - n_f) A_f s (dp_R - dp_L) / d_f, dp = p - p_old
+                k_s = face_area[f] * (1.0 - n_f) * solid_response / face_dist[f]
+                dp_old = pressure_old[cl] - pressure_old[cr]
+                rhs[ml] += k_s * dp_old
+                rhs[mr] -= k_s * dp_old
+                k_f += k_s
             ab_t[ml, bw] += k_f
             ab_t[mr, bw] += k_f
             col = ml if ml > mr else mr
@@ -475,6 +483,8 @@ class PorousFlowSolver:
         self._u_face = np.zeros(nf)
         self._cell_volume = np.ascontiguousarray(grid.inside_volume.ravel())
         self._porosity = np.ones(grid.n_cells)
+        self._pressure = np.zeros(grid.n_cells)
+        self._has_pressure = False
         self._zeros_cell = np.zeros(grid.n_cells)
         self._zeros_vec = np.zeros((grid.n_cells, 3))
         self._time = 0.0
@@ -507,6 +517,20 @@ class PorousFlowSolver:
     def set_porosity(self, porosity: np.ndarray) -> None:
         """Set the current porosity field (nx, ny, nz) [-] without taking a step."""
         self._porosity = self._cell_array(porosity, "porosity").copy()
+
+    @property
+    def pressure(self) -> np.ndarray | None:
+        """Excess pressure p' of the last step (nx, ny, nz) [Pa] (a copy), ``None`` before it."""
+        return self._pressure.reshape(self.grid.shape).copy() if self._has_pressure else None
+
+    def set_pressure(self, pressure: np.ndarray | None) -> None:
+        """Set the last step's pressure (nx, ny, nz) [Pa], e.g. to restart a run (``None``: none)."""
+        if pressure is None:
+            self._pressure = np.zeros(self.grid.n_cells)
+            self._has_pressure = False
+            return
+        self._pressure = self._cell_array(pressure, "pressure").copy()
+        self._has_pressure = True
 
     def set_face_velocity(self, u_face: np.ndarray) -> None:
         """Set the face superficial velocities (nf,) [m s-1], e.g. to restart a run."""
@@ -550,6 +574,7 @@ class PorousFlowSolver:
         beta: np.ndarray | None = None,
         grain_velocity: np.ndarray | None = None,
         inlet_pressure: float = 0.0,
+        solid_response: float = 0.0,
     ) -> FlowFields:
         """Advance the fluid one step of ``dt`` with the new grain fields.
 
@@ -565,6 +590,14 @@ class PorousFlowSolver:
             ``-beta (u - vbar)``. Default 0.
         grain_velocity : ndarray, (nx, ny, nz, 3), optional
             Mean grain velocity vbar per cell [m s-1]. Default 0.
+        solid_response : float
+            ``s`` [m3 s kg-1]: the grains' mean velocity change over the step per unit change
+            of the pressure-gradient force per unit solid volume, ``dv = -s grad(p - p_old)``
+            (``s = dt / (2 rho_s)`` for free grains). With ``s > 0`` the pressure equation
+            carries the solid's implicit response on interior faces, conductance
+            ``(1 - n_f) A_f s / d_f`` on the pressure increment since the last step
+            (docs/fluid.md section 8); it leaves a steady state unchanged. Ignored until the
+            solver has a previous pressure (its first step).
         inlet_pressure : float
             Excess pressure p_in at the inlet [Pa] (see :func:`inlet_pressure`).
 
@@ -592,8 +625,9 @@ class PorousFlowSolver:
             t.face_left, t.face_right, t.face_dir, t.face_kind, t.face_area, t.face_dist,
             t.face_band_row, t.nb_ptr, t.nb_idx, t.unknown, n_new, self._porosity, b, v,
             self._cell_volume, self._u_face, rho_over_dt, visc, self.resistance_floor,
-            1.0 / dt, float(inlet_pressure), self._ab_t, self._rhs[:, 0], self._u_star,
-            self._conductance,
+            1.0 / dt, float(inlet_pressure),
+            float(solid_response) if self._has_pressure else 0.0, self._pressure,
+            self._ab_t, self._rhs[:, 0], self._u_star, self._conductance,
         )  # fmt: skip
         if status == _STATUS_BAD_POROSITY:
             raise ValueError("porosity must lie in (0, 1] in every active cell")
@@ -612,6 +646,8 @@ class PorousFlowSolver:
             float(inlet_pressure), self._u_face, pressure, superficial, velocity, gradient,
         )  # fmt: skip
         storage = float(np.dot(self._cell_volume, n_new - self._porosity)) / dt
+        self._pressure = pressure.copy()
+        self._has_pressure = True
         if n_new is not self._porosity:
             self._porosity = n_new.copy()
         self._time += dt

@@ -12,8 +12,10 @@ and are idempotent, so that Dask may run them again after a worker dies:
   without one, starts the run afresh.
 
 Failures that would repeat on any worker (an invalid scenario, a packing or run that
-blows up) are returned as a ``failed`` result with the diagnosis; anything else raises,
-and Dask retries it (``retries=``) on a worker of its choice.
+blows up, any error of the run's own code) are returned as a ``failed`` result with the
+diagnosis (the traceback in ``sweep-error.txt``); errors of the environment (``OSError``,
+``MemoryError``) are raised, and Dask retries the task (``retries=``) on a worker of its
+choice.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import os
 import shutil
 import socket
 import time
+import traceback
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
@@ -31,6 +34,10 @@ from pathlib import Path
 KEEP_ON_RESTART = ("attempts.log",)
 #: the run folder's record of the finished task (written last)
 TASK_RECORD = "sweep-task.json"
+#: the traceback of a run that failed on its own
+ERROR_RECORD = "sweep-error.txt"
+#: errors of the environment (file system, memory), not of the run: raised for Dask to retry
+TRANSIENT_ERRORS = (OSError, MemoryError)
 
 
 def worker_name() -> str:
@@ -162,45 +169,53 @@ def _run_point(task: dict, specimen: dict | None) -> dict:
         return _row(task, done, worker, done.get("_task_wall_time_s", done.get("wall_time_s", 0.0)))
     if specimen is not None and not specimen.get("ok", False):
         return _failed(task, specimen.get("error", "packing failed"), worker, start)
-
-    from erodem.config.scenario import ScenarioError, load_scenario
-    from erodem.engine import BlowUpError, TimestepError
-    from erodem.simulation import RunError, Simulation
-    from erodem.specimen import SpecimenError
-
     try:
-        sc = load_scenario(task["doc"])
-    except ScenarioError as err:
-        return _failed(task, str(err), worker, start)
-    physics = (RunError, BlowUpError, TimestepError, ScenarioError, SpecimenError)
-    same = (run_dir / "scenario.toml").exists() and (run_dir / "scenario.toml").read_text() == text
-    resume = same and (run_dir / "checkpoint.h5").exists()
-    summary = None
-    if resume:  # a previous attempt was killed after a checkpoint: continue from it
-        try:
-            sim = Simulation(sc, run_dir, scenario_text=text, base_dir=Path(task["base_dir"]))
-            summary = sim.run(resume=True, progress=False)
-        except RunError as err:
-            if not str(err).startswith("checkpoint"):
-                return _failed(task, str(err), worker, start)
-            summary = None  # an unusable checkpoint: start afresh below
-        except physics as err:
-            return _failed(task, str(err), worker, start)
-        except (OSError, KeyError):  # a checkpoint file that cannot be read: start afresh
-            summary = None
-    if summary is None:
-        _clear(run_dir)
-        if specimen is not None:
-            shutil.copyfile(specimen["path"], run_dir / "specimen.h5")
-        try:
-            sim = Simulation(sc, run_dir, scenario_text=text, base_dir=Path(task["base_dir"]))
-            summary = sim.run(progress=False)
-        except physics as err:
-            return _failed(task, str(err), worker, start)
+        summary = _simulate(task, specimen, run_dir, text)
+    except TRANSIENT_ERRORS:
+        raise  # the environment, not the run: Dask retries the task
+    except Exception as err:  # would fail again on any worker: record it, with its traceback
+        _atomic_write(run_dir / ERROR_RECORD, traceback.format_exc())
+        return _failed(task, _diagnosis(err), worker, start)
     wall = time.perf_counter() - start
     _atomic_write(run_dir / TASK_RECORD, json.dumps(
         {"point": task["point"], "seed": task["seed"], "worker": worker, "wall_time_s": wall}, indent=2))
     return _row(task, summary, worker, wall)
+
+
+def _simulate(task: dict, specimen: dict | None, run_dir: Path, text: str) -> dict:
+    """Resume the run from a killed attempt's checkpoint, else run it afresh; its summary."""
+    from erodem.config.scenario import load_scenario
+    from erodem.simulation import RunError, Simulation
+
+    sc = load_scenario(task["doc"])
+    base_dir = Path(task["base_dir"])
+    scenario_file = run_dir / "scenario.toml"
+    same = scenario_file.exists() and scenario_file.read_text() == text
+    if same and (run_dir / "checkpoint.h5").exists():
+        try:
+            return Simulation(sc, run_dir, scenario_text=text, base_dir=base_dir).run(
+                resume=True, progress=False)
+        except RunError as err:
+            if not str(err).startswith("checkpoint"):
+                raise  # the resumed run itself failed
+        except (OSError, KeyError):
+            pass  # a checkpoint that cannot be read: start afresh
+    _clear(run_dir)
+    if specimen is not None:
+        shutil.copyfile(specimen["path"], run_dir / "specimen.h5")
+    return Simulation(sc, run_dir, scenario_text=text, base_dir=base_dir).run(progress=False)
+
+
+def _diagnosis(err: Exception) -> str:
+    """The message of a run's own error (erodem's diagnoses as they are, others with their type)."""
+    from erodem.config.scenario import ScenarioError
+    from erodem.engine import BlowUpError, TimestepError
+    from erodem.simulation import RunError
+    from erodem.specimen import SpecimenError
+
+    if isinstance(err, (RunError, BlowUpError, TimestepError, ScenarioError, SpecimenError)):
+        return str(err)
+    return f"{type(err).__name__}: {err}"
 
 
 def _finished(run_dir: Path, text: str) -> dict | None:
