@@ -121,3 +121,23 @@ def test_worker_killed_mid_run_table_complete_resume_adds_nothing(tmp_path, clus
     again = run_sweep(spec, out, resume=True, client=cluster, progress=False, echo=lambda *_: None)
     assert (again.submitted, again.already) == (0, 4)
     assert (out / "results.csv").read_bytes() == before  # resume adds nothing
+
+
+@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
+def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
+    from erodem.cli import main
+
+    path = write_sweep(tmp_path, "replicates = 2\n")
+    out = tmp_path / "out"
+    rc = main(["sweep", str(path), "-o", str(out), "--workers", "2", "--no-progress"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "Dask dashboard: http" in text and "2 ok, 0 failed of 2 runs" in text
+    rows = read_rows(out / "results.csv")
+    assert sorted(r["seed"] for r in rows) == ["1", "2"] and all(r["status"] == "ok" for r in rows)
+    assert list(rows[0]) == ["point", "seed", "status", "initiation_gradient",
+                             "skeleton_deformation_gradient", "final_mass_loss_percent", "wall_time_s",
+                             "worker", "error"]
+    md = (out / "report.md").read_text()
+    assert "over the replicates" in md and "## Grading assessment of each point" in md
+    assert len(list((out / "specimens").glob("*.h5"))) == 2  # one per seed

@@ -245,6 +245,10 @@ def _connect(*, workers, scheduler, client, dashboard_address, threads_per_run):
 
 def _execute(spec, out, pending, table, already, *, workers, scheduler, client, retries,
              progress, dashboard_address, runner, echo):
+    """Submit the pending runs (and the packings they need) and record each as it finishes.
+
+    Returns (specimens packed, dashboard address or None, worker time of each ok run [s]).
+    """
     from distributed import as_completed
     from tqdm import tqdm
 
@@ -305,21 +309,22 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
 
 def _row_of(future, task, retries) -> dict | None:
     """The results row of a finished or erred future (None: it was cancelled)."""
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+
     if future.status == "finished":
         return dict(future.result())
     if future.status == "cancelled":
         return None
     try:
         exc = future.exception()
-    except Exception as err:  # noqa: BLE001 - a cancelled future raises here
-        if type(err).__name__ == "CancelledError":
-            return None
-        exc = err
-    name = type(exc).__name__
-    if name == "KilledWorker":
+    except CancelledError:
+        return None
+    if isinstance(exc, KilledWorker):
         why = f"its worker died on every try (distributed.scheduler.allowed-failures): {exc}"
     else:
-        why = f"{name}: {exc} (after {retries} retries)"
+        why = f"{type(exc).__name__}: {exc} (after {retries} retries)"
     return {"point": task.point, "seed": task.seed, "status": STATUS_FAILED,
             "initiation_gradient": None, "skeleton_deformation_gradient": None,
             "final_mass_loss_percent": None, "wall_time_s": None, "worker": "", "error": why}
