@@ -3,7 +3,7 @@ in the middle of a run: the table is still complete, the killed run resumed from
 checkpoint on another worker and gave exactly the series of its uninterrupted twin,
 specimens were packed once per packing input, and ``--resume`` adds nothing.
 
-~220-grain specimens, 8 ms of simulated time per run (~30 s in all on 2 cores with a warm
+~220-grain specimens, 8 ms of simulated time per run (~20 s in all on 2 cores with a warm
 Numba cache).
 """
 
