@@ -257,6 +257,9 @@ class Simulation:
             raise RunError(f"--resume: no checkpoint in {self.run_dir}")
         model = self.build()
         eng = model.engine
+        import numba
+
+        warn_if_oversubscribed(numba.get_num_threads())
         self.books = self._bookkeeping()
         series_every = TimeInterval(sc.output.interval)
         snap_every = TimeInterval(sc.output.snapshot_interval)
@@ -532,6 +535,37 @@ class Simulation:
         from erodem.report.figures import write_report
 
         return write_report(self.run_dir)
+
+
+#: Free cores below the run's Numba threads by at least this much (1-minute load average)
+#: trigger the oversubscription warning of :func:`warn_if_oversubscribed`.
+OVERSUBSCRIPTION_MARGIN = 0.5
+
+
+def warn_if_oversubscribed(threads: int) -> str | None:
+    """Warn when the machine has fewer free cores than the run has Numba threads.
+
+    The DEM launches several parallel regions per step; each waits at its barrier for every
+    thread, so a thread that the scheduler has parked behind another process costs a time
+    slice (milliseconds) per region. Measured on the 2-core machine (docs/fluid.md section
+    8.4): the test model at 1,270-1,290 DEM steps/s alone, 54-350 with a second 2-thread run.
+    Returns the message (also logged), or ``None``.
+    """
+    import os
+
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not available on this platform
+        return None
+    cores = os.cpu_count() or 1
+    free = cores - load
+    if threads <= 1 or free >= threads - OVERSUBSCRIPTION_MARGIN:
+        return None
+    msg = (f"the machine is busy (load {load:.1f} on {cores} cores) and this run uses {threads} "
+           f"Numba threads: parallel DEM kernels slow down many-fold when threads exceed the free "
+           f"cores (docs/fluid.md section 8.4); set dem.threads = {max(1, int(free))} or run one job at a time")
+    log.warning("%s", msg)
+    return msg
 
 
 def _progress(enabled: bool, total: int, initial: int):
