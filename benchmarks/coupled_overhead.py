@@ -9,7 +9,7 @@ fluid step, interpolation, ``set_fluid``), and the exchange share (target <= 10 
 
 Usage::
 
-    python benchmarks/coupled_overhead.py [--diameter 2e-3] [--exchanges 20] [--method polyhedron]
+    python benchmarks/coupled_overhead.py [--diameter 2e-3] [--exchanges 20] [--method exact|polyhedron|centroid]
 
 ``--diameter 2e-3`` gives ~11k grains, ``1.2e-3`` ~52k.
 """
@@ -60,7 +60,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--diameter", type=float, default=2e-3, help="grain diameter [m]")
     ap.add_argument("--exchanges", type=int, default=20, help="timed exchange cycles")
-    ap.add_argument("--method", default="polyhedron", choices=("polyhedron", "centroid"))
+    ap.add_argument("--method", default="exact", choices=("exact", "polyhedron", "centroid"))
     args = ap.parse_args()
 
     x = column_bed(RADIUS_M, HEIGHT_M, args.diameter)
