@@ -271,6 +271,11 @@ class DEMEngine:
         specimen is packed); the shear-spring histories are kept as they are."""
         self.model = model
         self._params = model.kernel_params()
+        # the per-grain springs (series method) and the cached pair stiffnesses of the list
+        # follow the new model at once, as the walls do (they read the parameters each step)
+        self.kn_grain[:] = model.grain_normal_stiffness
+        self.ks_grain[:] = model.grain_shear_stiffness
+        self._chunks_of = None
 
     # ---------------------------------------------------------- time step
     def critical_timestep(self) -> TimestepEstimate:

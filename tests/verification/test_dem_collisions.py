@@ -106,3 +106,30 @@ def test_deformability_stiffness_formula():
     kn, ks = model.pair_stiffness(3.75e-3, 0.375e-3)
     assert kn == pytest.approx(1e8 * math.pi * 0.375e-3**2 / 4.125e-3, rel=1e-12)
     assert ks == pytest.approx(kn / 1.25, rel=1e-12)
+
+
+@pytest.mark.parametrize("method", ["deformability", "series"])
+def test_contact_model_change_reaches_pairs_at_once(method):
+    """``set_contact_model``: one step after a stiffness change the pair force is the new
+    k_n x overlap, without waiting for a Verlet rebuild (issue 13 item 4)."""
+    r = 1e-3
+    overlap = 1e-6
+    state = ParticleState.from_arrays(np.array([[0.0, 0.0, 0.0], [2 * r - overlap, 0.0, 0.0]]), r, DENSITY)
+    k = 1e5  # N/m, the series method's grain springs
+    if method == "series":
+        soft = LinearContactModel(stiffness_method="series", grain_normal_stiffness=k, grain_shear_stiffness=k,
+                                  wall_normal_stiffness=k, wall_shear_stiffness=k)
+        stiff = LinearContactModel(stiffness_method="series", grain_normal_stiffness=10 * k,
+                                   grain_shear_stiffness=10 * k, wall_normal_stiffness=k, wall_shear_stiffness=k)
+    else:
+        soft = LinearContactModel(effective_modulus=E_STAR)
+        stiff = LinearContactModel(effective_modulus=10 * E_STAR)
+    engine = DEMEngine(state, WallSet(), soft, dt=1e-9, gravity=(0, 0, 0))
+    engine.run(1)
+    kn_soft = soft.pair_stiffness(r, r)[0]
+    f0 = engine.neighbors.normal_force[0]
+    engine.set_contact_model(stiff)
+    engine.run(1)
+    ov = 2 * engine.neighbors.half_overlap[0]
+    assert f0 == pytest.approx(kn_soft * overlap, rel=1e-3)
+    assert engine.neighbors.normal_force[0] == pytest.approx(stiff.pair_stiffness(r, r)[0] * ov, rel=1e-9)
