@@ -123,8 +123,14 @@ def test_worker_killed_mid_run_table_complete_resume_adds_nothing(tmp_path, clus
     assert (out / "results.csv").read_bytes() == before  # resume adds nothing
 
 
+# the command line's dashboard wants port 8787; when another cluster holds it, Dask warns,
+# takes a free port, and leaves the socket that failed to bind to the garbage collector
+# (collected below, inside this test's filters)
 @pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
+@pytest.mark.filterwarnings("ignore:unclosed <socket.socket:ResourceWarning")
 def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
+    import gc
+
     from erodem.cli import main
 
     path = write_sweep(tmp_path, "replicates = 2\n")
@@ -141,3 +147,4 @@ def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
     md = (out / "report.md").read_text()
     assert "over the replicates" in md and "## Grading assessment of each point" in md
     assert len(list((out / "specimens").glob("*.h5"))) == 2  # one per seed
+    gc.collect()
