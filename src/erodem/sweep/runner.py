@@ -272,7 +272,8 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
         for t in pending:
             h = t.specimen_hash
             if h is not None and h not in packs:
-                request = {"doc": t.doc, "hash": h, "path": str(out / "specimens" / f"{h}.h5")}
+                request = {"doc": t.doc, "hash": h, "path": str(out / "specimens" / f"{h}.h5"),
+                           "base_dir": str(spec.base_dir)}
                 packs[h] = c.submit(_tasks.pack_specimen, request, key=f"pack-{h}-{token}",
                                     retries=retries, pure=False)
         futures = {}

@@ -38,6 +38,7 @@ from pathlib import Path
 from erodem import __version__
 from erodem.sweep import keys as K
 from erodem.sweep.errors import SweepError
+from erodem.sweep.packing import specimen_hash
 from erodem.sweep.tomlw import dumps as toml_dumps
 
 #: keys of the sweep file and what each must be
@@ -57,11 +58,6 @@ RESERVED_KEYS = {
 }
 #: at most this many points' validation errors are listed (the rest are counted)
 MAX_REPORTED_POINTS = 10
-#: characters of the specimen hash kept in file names (64 bits)
-HASH_CHARS = 16
-#: the DEM keys that enter the packing (erodem.specimen.DemSettings), hence the specimen
-SPECIMEN_DEM_KEYS = ("timestep", "effective_modulus", "stiffness_ratio", "friction",
-                     "wall_friction", "threads")
 
 
 @dataclass(frozen=True)
@@ -254,34 +250,13 @@ def sweep_from_dict(data: dict, *, path: Path, text: str = "") -> SweepSpec:
         for pt in points:
             doc = copy.deepcopy(pt.doc)
             doc["seed"] = base_seed + r
-            canonical = load_scenario(doc).model_dump(mode="json")
-            tasks.append(Task(pt.id, base_seed + r, doc, canonical, specimen_hash(canonical)))
+            sc = load_scenario(doc)
+            tasks.append(Task(pt.id, base_seed + r, doc, sc.model_dump(mode="json"),
+                              specimen_hash(sc, base_path.parent)))
     return SweepSpec(path=path, base_path=base_path, replicates=replicates, threads_per_run=threads,
                      keys=tuple(K.format_key(p) for p in keys), points=tuple(points),
                      tasks=tuple(tasks), text=text, base_seed=base_seed, mode=mode,
                      _by_point={p.id: p for p in points})
-
-
-def specimen_hash(canonical: dict) -> str | None:
-    """Hash of the inputs that determine a packed specimen, or ``None`` for a specimen file.
-
-    They are the seed, the whole ``[sample]`` table (container, grading, density,
-    porosity, packing parameters), the DEM keys the packing uses (time step, E*, kappa*,
-    friction, wall friction, and the thread count: the same seed gives the same grains
-    on the same thread count) and the erodem version. Runs that differ only in other keys
-    (loading, fluid, coupling, output, damping) share one specimen.
-    """
-    sample = canonical["sample"]
-    if sample.get("file") is not None:
-        return None
-    inputs = {
-        "seed": canonical["seed"],
-        "sample": sample,
-        "dem": {k: canonical["dem"].get(k) for k in SPECIMEN_DEM_KEYS},
-        "erodem_version": __version__,
-    }
-    blob = json.dumps(inputs, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:HASH_CHARS]
 
 
 # ------------------------------------------------------------------ helpers

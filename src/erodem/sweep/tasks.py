@@ -58,7 +58,7 @@ def pack_specimen(request: dict) -> dict:
     ----------
     request : dict
         ``doc`` (a scenario document), ``path`` (the cache file, ``<hash>.h5``),
-        ``hash``.
+        ``hash``, ``base_dir`` (the base scenario's folder, for relative paths).
 
     Returns
     -------
@@ -73,16 +73,13 @@ def pack_specimen(request: dict) -> dict:
                 "wall_time_s": 0.0}
     from erodem.config.scenario import ScenarioError, load_scenario
     from erodem.engine import BlowUpError, TimestepError
-    from erodem.specimen import DemSettings, SampleSpec, SpecimenError, generate
+    from erodem.specimen import SpecimenError, generate
     from erodem.specimen.io import save_specimen
+    from erodem.sweep.packing import packing_inputs
 
     try:
         sc = load_scenario(request["doc"])
-        spec = SampleSpec.from_scenario(sc.to_toml_dict())
-        # the settings the run driver packs with (erodem.simulation.Simulation._specimen)
-        dem = DemSettings(timestep=sc.dem.timestep, effective_modulus=sc.dem.effective_modulus,
-                          stiffness_ratio=sc.dem.stiffness_ratio, friction=sc.dem.friction,
-                          wall_friction=sc.dem.wall_friction)
+        spec, dem = packing_inputs(sc, Path(request.get("base_dir", ".")))
         specimen = generate(spec, dem=dem, threads=sc.dem.threads)
     except (ScenarioError, SpecimenError, BlowUpError, TimestepError) as err:
         return {"ok": False, "error": f"packing the specimen failed: {err}"}
