@@ -24,7 +24,7 @@ DEFAULT_COLUMNS = ("porosity_mean", "porosity_middle_cells", "outlet_velocity", 
 def _read(run: Path) -> dict[str, np.ndarray]:
     with open(run / "timeseries.csv") as f:
         rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
 def _noise(y: np.ndarray, window: int) -> float:

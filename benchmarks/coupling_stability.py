@@ -47,6 +47,21 @@ duration = {duration}
 PRESSURE_BOUND = (-0.05, 1.05)
 
 
+def _cell_report(model, cell, prev_nf) -> str:
+    """What sits in a cell: porosity (grains', fluid's), storage rate, its grains and their speeds."""
+    grid, s, w = model.grid, model.engine.state, model.weights
+    flat = int(np.ravel_multi_index(cell, grid.shape))
+    nf = model.fluid_porosity
+    dndt = (nf[cell] - prev_nf[cell]) / model.fluid_dt if prev_nf is not None else float("nan")
+    members = np.nonzero(np.any(w.cell_index[:, : w.cell_index.shape[1]] == flat, axis=1))[0]
+    speeds = np.linalg.norm(s.v[members], axis=1) if members.size else np.zeros(1)
+    big = members[s.radius[members] > 1.5 * s.radius.min()] if members.size else members
+    return (f"cell {cell} inside fraction {grid.inside_fraction[cell]:.3f}, n grains {model.porosity[cell]:.4f} "
+            f"fluid {nf[cell]:.4f}, dn/dt {dndt:+.3g} 1/s, V dn/dt {dndt * grid.inside_volume[cell]:+.3g} m3/s, "
+            f"beta {model.cell_beta[cell]:.3g}, {members.size} grains ({big.size} coarse), fastest "
+            f"{speeds.max():.4f} m/s; coarse speeds {np.round(np.linalg.norm(s.v[big], axis=1), 5).tolist()}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("specimen", type=Path)
@@ -103,6 +118,7 @@ def main(argv=None) -> int:
     status = "ok"
     try:
         for k in range(n_ex):
+            prev_nf = None if model.fluid_porosity is None else model.fluid_porosity.copy()
             model.advance(n_exchanges=1)
             d = model.last
             p = model.fields.pressure[active] / d.inlet_pressure if d.inlet_pressure else model.fields.pressure[active]
@@ -112,7 +128,10 @@ def main(argv=None) -> int:
             vc = float(speed[~fine].max()) if (~fine).any() else 0.0
             if float(p.min()) < worst["p_min"]:
                 worst["p_min"], worst["t_p_min"] = float(p.min()), eng.time
-                worst["cell_p_min"] = [int(c) for c in np.argwhere(active)[int(np.argmin(p))]]
+                cell = tuple(int(c) for c in np.argwhere(active)[int(np.argmin(p))])
+                worst["cell_p_min"] = list(cell)
+                if p.min() < PRESSURE_BOUND[0]:
+                    print(f"  below the bound at t = {eng.time * 1e3:.3f} ms: {_cell_report(model, cell, prev_nf)}")
             if float(p.max()) > worst["p_max"]:
                 worst["p_max"], worst["t_p_max"] = float(p.max()), eng.time
             worst["v_fine"] = max(worst["v_fine"], vf)
