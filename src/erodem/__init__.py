@@ -2,13 +2,11 @@
 
 DEM grains (rigid spheres, linear contact model) two-way coupled to a coarse-grid,
 volume-averaged Navier-Stokes model of the pore water. SI units throughout.
+
+Importing erodem changes nothing in the process (no environment variable, no thread
+count): the ``erodem`` command prefers Numba's OpenMP threading layer for its own
+process (:mod:`erodem.cli`), and a run or a packing sets the Numba thread count only
+while it runs (:mod:`erodem.threads`).
 """
-
-import os as _os
-
-# Numba's OpenMP threading layer launches a parallel region in ~1 us, the TBB and
-# workqueue layers in ~100 us (measured here, 2 cores); the DEM launches two
-# regions per time step. Prefer OpenMP where it loads, fall back otherwise.
-_os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp tbb workqueue")
 
 __version__ = "0.1.0"

@@ -1,4 +1,13 @@
-"""Shared Numba helpers."""
+"""Shared Numba helpers: compiled twins of a kernel, with a law put in place.
+
+A registered model (a drag law, a stiffness law) enters a hot loop without a flag:
+:func:`specialise` compiles the kernel's Python source again under its own name, with
+the global names the kernel calls (``drag_law``, ``pair_stiffness``, another kernel)
+bound to the chosen functions. Numba inlines them as it would any global function, and
+the twin's own name gives it its own on-disk cache entry (a kernel that took the law as
+an argument would be recompiled in every process: a dispatcher argument's type carries
+its address, which the cache index cannot match).
+"""
 
 from __future__ import annotations
 
@@ -7,16 +16,38 @@ import types
 from numba import njit
 
 
+def specialise(kernel, name: str, *, parallel: bool | None = None, **bindings):
+    """``kernel`` compiled under ``name``, with the globals in ``bindings`` rebound.
+
+    Parameters
+    ----------
+    kernel : numba dispatcher or function
+        The template; its ``py_func`` (or itself) is recompiled.
+    name : str
+        The twin's name (its cache key): unique per template and binding.
+    parallel : bool, optional
+        Compile with ``parallel=``; default: as the template (``False`` for a plain
+        function). ``prange`` in a serial function is a plain ``range``.
+    bindings
+        Global name -> object (an ``@njit`` function, a constant) seen by the twin.
+    """
+    func = getattr(kernel, "py_func", kernel)
+    if parallel is None:
+        parallel = bool(getattr(kernel, "targetoptions", {}).get("parallel", False))
+    code = func.__code__.replace(co_name=name, co_qualname=name)
+    # no bindings: the live module namespace (a twin made at import sees later names too)
+    scope = {**func.__globals__, **bindings} if bindings else func.__globals__
+    twin = types.FunctionType(code, scope, name, func.__defaults__, func.__closure__)
+    bound = ", ".join(f"{k} = {getattr(v, '__name__', v)}" for k, v in bindings.items())
+    twin.__doc__ = f"{func.__name__} compiled as {name}" + (f" with {bound}." if bound else ".")
+    return njit(cache=True, parallel=parallel)(twin)
+
+
 def serial_twin(kernel, name: str):
     """The same kernel compiled without threads, under its own name.
 
     The own name gives the twin its own on-disk cache entry: two dispatchers of
     one Python function share a cache key and would overwrite each other's
     compiled code on every call (seen here as runs slowing down without bound).
-    ``prange`` in a serial function is a plain ``range``.
     """
-    func = kernel.py_func
-    code = func.__code__.replace(co_name=name, co_qualname=name)
-    twin = types.FunctionType(code, func.__globals__, name, func.__defaults__, func.__closure__)
-    twin.__doc__ = f"Serial twin of :func:`{func.__name__}`."
-    return njit(cache=True)(twin)
+    return specialise(kernel, name, parallel=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from erodem import __version__
@@ -38,7 +39,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Numba's OpenMP threading layer launches a parallel region in ~1 us, the TBB and
+#: workqueue layers in ~100 us (measured on the 2-core machine); the DEM launches two
+#: regions per time step. The command prefers OpenMP for its own process (and the Dask
+#: workers it starts) unless the user chose a layer; importing erodem sets nothing.
+THREADING_LAYER_PRIORITY = "omp tbb workqueue"
+
+
 def main(argv: list[str] | None = None) -> int:
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", THREADING_LAYER_PRIORITY)
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -6,8 +6,18 @@ compiled kernels of :mod:`erodem.integrate.leapfrog`, rebuilding the Verlet list
 
 Fluid coupling hooks: :meth:`DEMEngine.set_fluid` freezes, per grain, the
 interstitial fluid velocity and porosity (for the drag, re-evaluated every step
-from the grain's current velocity) and a static force (pressure gradient and
-buoyancy); ``engine.drag`` and ``engine.drag_beta`` return what the grains felt.
+from the grain's current velocity with the registered drag law it names) and a
+static force (pressure gradient and buoyancy); ``engine.drag`` and
+``engine.drag_beta`` return what the grains felt.
+
+Per-grain arrays live in two struct-of-arrays, each field declared once: the grains'
+own :class:`~erodem.state.ParticleState` and the engine's :class:`GrainInteractions`
+(fluid seen, drag felt, springs, wall histories). Removing, adding, saving and
+restoring grains iterate over their declarations.
+
+Time is exact: ``engine.time`` is the step count times the step
+(:class:`~erodem.clock.Clock`). The thread count given as ``threads`` holds while the
+engine runs and is restored after each :meth:`DEMEngine.run`.
 """
 
 from __future__ import annotations
@@ -18,13 +28,15 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from erodem.contact.linear import LinearContactModel, pair_stiffness, wall_stiffness
-from erodem.coupling.drag import DRAG_DI_FELICE, DRAG_NONE
+from erodem.clock import Clock
+from erodem.contact.linear import LinearContactModel
+from erodem.coupling.drag import drag_law
 from erodem.domain.walls import WallSet
 from erodem.integrate import leapfrog
 from erodem.neighbors.multilevel import VerletList
-from erodem.state import ParticleState
-from erodem.units import GRAVITY_M_S2
+from erodem.state import GrainArrays, ParticleState, grain_field
+from erodem.threads import numba_threads
+from erodem.units import GRAVITY_M_S2, WATER_DENSITY_KG_M3, WATER_VISCOSITY_PA_S
 
 #: default Verlet skin as a fraction of the smallest grain diameter
 #: (LAMMPS granular examples and the peers' scripts use 0.1 d)
@@ -71,6 +83,57 @@ class TimestepEstimate:
         )
 
 
+@dataclass
+class GrainInteractions(GrainArrays):
+    """The engine's per-grain arrays besides the :class:`~erodem.state.ParticleState`.
+
+    Wall arrays have a leading wall axis: ``plane_*[w, i]`` for the w-th plane of
+    ``walls.planes``, ``cyl_*[w, i]`` for the w-th cylinder.
+    """
+
+    f_ext: np.ndarray = grain_field("static fluid force (pressure gradient and buoyancy)",
+                                    unit="N", shape=(3,))
+    fluid_u: np.ndarray = grain_field("interstitial fluid velocity at the grain", unit="m s-1",
+                                      shape=(3,))
+    fluid_n: np.ndarray = grain_field("porosity at the grain", unit="-", fill=1.0)
+    drag: np.ndarray = grain_field("drag of the last step", unit="N", shape=(3,))
+    drag_beta: np.ndarray = grain_field("linearised drag coefficient |f_d| / |u - v| of the last step",
+                                        unit="kg s-1")
+    kn_grain: np.ndarray = grain_field("the grain's normal spring (series method)", unit="N m-1")
+    ks_grain: np.ndarray = grain_field("the grain's shear spring (series method)", unit="N m-1")
+    plane_shear: np.ndarray = grain_field("shear spring force against each plane", unit="N",
+                                          shape=(3,), axis=1)
+    plane_fn: np.ndarray = grain_field("normal force on each plane", unit="N", axis=1)
+    cyl_shear: np.ndarray = grain_field("shear spring force against each cylinder", unit="N",
+                                        shape=(3,), axis=1)
+    cyl_fn: np.ndarray = grain_field("normal force on each cylinder", unit="N", axis=1)
+
+    @classmethod
+    def allocate(cls, n: int, n_planes: int, n_cylinders: int, model) -> "GrainInteractions":
+        """Arrays for ``n`` grains: fill values, the model's per-grain springs."""
+        lead = {"plane_shear": (n_planes,), "plane_fn": (n_planes,),
+                "cyl_shear": (n_cylinders,), "cyl_fn": (n_cylinders,)}
+        arrays = {name: cls.empty_field(name, n, lead.get(name, ())) for name, _ in cls.grain_fields()}
+        arrays["kn_grain"][:] = model.grain_normal_stiffness
+        arrays["ks_grain"][:] = model.grain_shear_stiffness
+        return cls(**arrays)
+
+
+class _GrainArray:
+    """An engine attribute that is a field of its :class:`GrainInteractions`."""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, engine, owner=None):
+        if engine is None:
+            return self
+        return getattr(engine.grains, self.name)
+
+    def __set__(self, engine, value):
+        setattr(engine.grains, self.name, value)
+
+
 class DEMEngine:
     """Discrete element model of rigid spheres with the linear contact model.
 
@@ -92,10 +155,23 @@ class DEMEngine:
     skin : float, optional
         Verlet skin [m]; default 0.1 x the smallest grain diameter.
     threads : int, optional
-        Numba threads; default: all Numba sees.
+        Numba threads while :meth:`run` runs (the caller's count is restored after
+        it); default: the caller's.
     runaway_overlap_ratio : float
         An overlap above this fraction of the smaller radius stops the run as a blow-up.
     """
+
+    f_ext = _GrainArray()
+    fluid_u = _GrainArray()
+    fluid_n = _GrainArray()
+    drag = _GrainArray()
+    drag_beta = _GrainArray()
+    kn_grain = _GrainArray()
+    ks_grain = _GrainArray()
+    plane_shear = _GrainArray()
+    plane_fn = _GrainArray()
+    cyl_shear = _GrainArray()
+    cyl_fn = _GrainArray()
 
     def __init__(
         self,
@@ -114,9 +190,7 @@ class DEMEngine:
         self.state = state
         self.walls = walls if walls is not None else WallSet()
         self.model = model if model is not None else LinearContactModel()
-        if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"dt = {dt!r}; must be a finite time step > 0 s")
-        self.dt = float(dt)
+        self.clock = Clock(dt)
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
         if not 0.0 <= local_damping < 1.0:
             raise ValueError(f"local_damping = {local_damping!r}; allowed range is [0, 1)")
@@ -125,52 +199,87 @@ class DEMEngine:
         self.skin = float(skin) if skin is not None else DEFAULT_SKIN_FRACTION * 2.0 * r_min
         if not self.skin > 0:
             raise ValueError(f"skin = {skin!r}; must be > 0 m")
-        if threads is not None:
-            numba.set_num_threads(int(threads))
+        if threads is not None and not 1 <= int(threads) <= numba.config.NUMBA_NUM_THREADS:
+            raise ValueError(f"threads = {threads!r}; allowed range is 1..{numba.config.NUMBA_NUM_THREADS}")
+        self.threads = None if threads is None else int(threads)
         self.force_timestep = bool(force_timestep)
         if not runaway_overlap_ratio > 0:
             raise ValueError(f"runaway_overlap_ratio = {runaway_overlap_ratio!r}; must be > 0")
         self.runaway_overlap_ratio = float(runaway_overlap_ratio)
-        self.time = 0.0
-        self.steps = 0
         self.n_rebuilds = 0
         self._params = self.model.kernel_params()
         self._status = np.zeros(4, dtype=np.int64)
-        self._allocate_per_grain()
-        self.neighbors = VerletList(state.x, state.radius, self.skin)
-        self.n_rebuilds += 1
-        self._derived_dirty = True
-        #: (list, dt) that passed the time-step check: checked once per list and step
-        self._checked = None
-
-    # ------------------------------------------------------------ allocation
-    def _allocate_per_grain(self) -> None:
-        n = self.state.n
-        self.f_ext = np.zeros((n, 3))
-        self.fluid_u = np.zeros((n, 3))
-        self.fluid_n = np.ones(n)
-        self.drag = np.zeros((n, 3))
-        self.drag_beta = np.zeros(n)
-        self._drag_model = DRAG_NONE
-        self._rho_f = 1000.0
-        self._mu_f = 1e-3
-        self.kn_grain = np.full(n, self.model.grain_normal_stiffness)
-        self.ks_grain = np.full(n, self.model.grain_shear_stiffness)
-        self.plane_shear = np.zeros((len(self.walls.planes), n, 3))
-        self.plane_fn = np.zeros((len(self.walls.planes), n))
-        self.cyl_shear = np.zeros((len(self.walls.cylinders), n, 3))
-        self.cyl_fn = np.zeros((len(self.walls.cylinders), n))
+        self.grains = GrainInteractions.allocate(state.n, len(self.walls.planes),
+                                                 len(self.walls.cylinders), self.model)
+        #: the fluid the drag law sees (set by :meth:`set_fluid`)
+        self.fluid_density = WATER_DENSITY_KG_M3
+        self.fluid_viscosity = WATER_VISCOSITY_PA_S
+        self.drag_law = "none"
         # per-thread force/moment buffers of the pair pass (sized at the next step)
         self._buf_f = np.zeros((0, 0, 3))
         self._buf_t = np.zeros((0, 0, 3))
         self._chunk_rows = np.zeros(1, dtype=np.int64)
         self._chunks_of = None
+        self.neighbors = VerletList(state.x, state.radius, self.skin)
+        self.n_rebuilds += 1
+        self._invalidate()
 
-    def _refresh_derived(self) -> None:
-        s = self.state
-        self._mass = s.mass
-        self._inertia = s.inertia
-        self._derived_dirty = False
+    # ------------------------------------------------------------ time
+    @property
+    def dt(self) -> float:
+        """Time step [s]; a new step starts a new clock segment (time stays exact)."""
+        return self.clock.dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self.clock.dt = value
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]: the clock's steps x dt."""
+        return self.clock.time
+
+    @property
+    def steps(self) -> int:
+        """Steps taken."""
+        return self.clock.steps
+
+    # ------------------------------------------------------------ derived quantities
+    def _invalidate(self, *, timestep_check: bool = True) -> None:
+        """Forget what is derived from the grains and the model (masses, stiffnesses,
+        list chunks and, with ``timestep_check``, the passed time-step check): after
+        radii, densities, grains or the model change."""
+        self._mass = None
+        self._stiffness_of = None
+        self._chunks_of = None
+        if timestep_check:
+            #: (list, dt) that passed the time-step check: checked once per list and step
+            self._checked = None
+
+    def _masses(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._mass is None:
+            self._mass = self.state.mass
+            self._inertia = self.state.inertia
+        return self._mass, self._inertia
+
+    def _stiffness(self, parallel: bool = False):
+        """(pkn, pks, wkn, wks) [N m-1] of the current list: pair stiffnesses and the
+        grains' wall stiffnesses, by the model's stiffness law, once per list."""
+        nb = self.neighbors
+        if self._stiffness_of is not nb:
+            kernel = leapfrog.stiffness_kernel(self.model.stiffness_method, parallel)
+            s, g = self.state, self.grains
+            self._pkn, self._pks, self._wkn, self._wks = kernel(
+                self._params, s.radius, g.kn_grain, g.ks_grain, nb.first, nb.col)
+            self._stiffness_of = nb
+        return self._pkn, self._pks, self._wkn, self._wks
+
+    def set_radii(self, radius: np.ndarray) -> None:
+        """Change the grains' radii [m] between runs (masses, stiffnesses and the
+        neighbour list follow)."""
+        self.state.radius[:] = radius
+        self._invalidate()
+        self.rebuild()
 
     # --------------------------------------------------------------- running
     def run(self, nsteps: int) -> None:
@@ -183,20 +292,20 @@ class DEMEngine:
         nsteps = int(nsteps)
         if nsteps < 0:
             raise ValueError(f"nsteps = {nsteps}; must be >= 0")
-        if self._derived_dirty:
-            self._refresh_derived()
+        with numba_threads(self.threads):
+            self._run(nsteps)
+
+    def _run(self, nsteps: int) -> None:
         if self._checked != (self.neighbors, self.dt):
             self.check_timestep()
         done = 0
         while done < nsteps:
             if self.state.n == 0:
-                self.steps += nsteps - done
-                self.time += (nsteps - done) * self.dt
+                self.clock.advance(nsteps - done)
                 return
             k = self._advance(min(nsteps - done, MAX_STEPS_PER_CALL))
             done += k
-            self.steps += k
-            self.time += k * self.dt
+            self.clock.advance(k)
             st = self._status
             if st[leapfrog.STATUS_BLOWUP] != leapfrog.BLOWUP_NONE:
                 self._raise_blowup()
@@ -205,7 +314,7 @@ class DEMEngine:
                 self.check_timestep()
 
     def _advance(self, nsteps: int) -> int:
-        s, nb = self.state, self.neighbors
+        s, nb, g = self.state, self.neighbors, self.grains
         pp, pn, pf, pa = self.walls.plane_arrays()
         cc, cr, cf, ca = self.walls.cylinder_arrays()
         self._status[:] = 0
@@ -215,22 +324,20 @@ class DEMEngine:
             self._buf_f = np.zeros((nthreads, s.n, 3))
             self._buf_t = np.zeros((nthreads, s.n, 3))
             self._chunk_rows = nb.chunk_rows(nthreads)
-            stiffness = leapfrog.list_stiffness if parallel else leapfrog.list_stiffness_serial
-            self._pkn, self._pks = stiffness(
-                self._params, s.radius, self.kn_grain, self.ks_grain, nb.first, nb.col
-            )
             self._chunks_of = nb
-        return leapfrog.advance(
+        pkn, pks, wkn, wks = self._stiffness(parallel)
+        mass, inertia = self._masses()
+        return leapfrog.step_kernels(self.drag_law)(
             parallel, nsteps, self.dt, self.gravity,
-            s.x, s.v, s.omega, s.radius, self._mass, self._inertia, s.friction, s.fixed,
-            self.kn_grain, self.ks_grain, s.force, s.torque,
-            nb.row_ptr, nb.col, self._pkn, self._pks, self._chunk_rows, nb.shear, nb.half_overlap, nb.normal_force,
+            s.x, s.v, s.omega, s.radius, mass, inertia, s.friction, s.fixed,
+            wkn, wks, s.force, s.torque,
+            nb.row_ptr, nb.col, pkn, pks, self._chunk_rows, nb.shear, nb.half_overlap, nb.normal_force,
             self._buf_f, self._buf_t, nb.x_build, 0.5 * self.skin,
             self._params, self.local_damping, self.runaway_overlap_ratio,
-            pp, pn, pf, pa, self.plane_shear, self.plane_fn,
-            cc, cr, cf, ca, self.cyl_shear, self.cyl_fn,
-            self.f_ext, self._drag_model, self.fluid_u, self.fluid_n, self._rho_f, self._mu_f,
-            self.drag, self.drag_beta, self._status,
+            pp, pn, pf, pa, g.plane_shear, g.plane_fn,
+            cc, cr, cf, ca, g.cyl_shear, g.cyl_fn,
+            g.f_ext, g.fluid_u, g.fluid_n, self.fluid_density, self.fluid_viscosity,
+            g.drag, g.drag_beta, self._status,
         )
 
     def _raise_blowup(self) -> None:
@@ -271,11 +378,11 @@ class DEMEngine:
         specimen is packed); the shear-spring histories are kept as they are."""
         self.model = model
         self._params = model.kernel_params()
-        # the per-grain springs (series method) and the cached pair stiffnesses of the list
-        # follow the new model at once, as the walls do (they read the parameters each step)
+        # the per-grain springs (series method) and the cached pair and wall stiffnesses
+        # follow the new model at once
         self.kn_grain[:] = model.grain_normal_stiffness
         self.ks_grain[:] = model.grain_shear_stiffness
-        self._chunks_of = None
+        self._invalidate()
 
     # ---------------------------------------------------------- time step
     def critical_timestep(self) -> TimestepEstimate:
@@ -287,21 +394,16 @@ class DEMEngine:
         s, nb = self.state, self.neighbors
         if s.n == 0:
             return TimestepEstimate(math.inf, -1, 0)
-        if self._derived_dirty:
-            self._refresh_derived()
+        pkn, pks, wkn, wks = self._stiffness()
+        mass, inertia = self._masses()
         kn_sum, ks_sum = leapfrog.contact_stiffness_sums(
-            s.radius, self.kn_grain, self.ks_grain, nb.first, nb.col, nb.half_overlap,
-            self._params, self.plane_fn, self.cyl_fn,
+            nb.first, nb.col, nb.half_overlap, pkn, pks, wkn, wks, self.plane_fn, self.cyl_fn,
         )
         lonely = kn_sum == 0.0
-        if np.any(lonely):
-            kw_n, kw_s = leapfrog.wall_stiffness_array(
-                self._params, s.radius[lonely], self.kn_grain[lonely], self.ks_grain[lonely]
-            )
-            kn_sum[lonely] = kw_n
-            ks_sum[lonely] = kw_s
+        kn_sum[lonely] = wkn[lonely]
+        ks_sum[lonely] = wks[lonely]
         dt_i = np.minimum(
-            np.sqrt(self._mass / kn_sum), np.sqrt(self._inertia / (s.radius**2 * ks_sum))
+            np.sqrt(mass / kn_sum), np.sqrt(inertia / (s.radius**2 * ks_sum))
         )
         dt_i[s.fixed != 0] = np.inf
         i = int(np.argmin(dt_i))
@@ -322,10 +424,10 @@ class DEMEngine:
     # ------------------------------------------------------ adding/removing
     def add_grains(self, new: ParticleState) -> np.ndarray:
         """Append grains (fresh ids); returns their slots. The list is rebuilt."""
-        old_n = self.state.n
         slots = self.state.append(new)
-        self._grow_per_grain(old_n)
-        self._derived_dirty = True
+        self.grains.grow(new.n, {"kn_grain": np.full(new.n, self.model.grain_normal_stiffness),
+                                 "ks_grain": np.full(new.n, self.model.grain_shear_stiffness)})
+        self._invalidate()
         self.rebuild()
         return slots
 
@@ -339,30 +441,50 @@ class DEMEngine:
         gone.compact(remove)
         keep = ~remove
         old_to_new = self.state.compact(keep)
-        for name in ("f_ext", "fluid_u", "fluid_n", "drag", "drag_beta", "kn_grain", "ks_grain"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
-        for name in ("plane_shear", "plane_fn", "cyl_shear", "cyl_fn"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[:, keep]))
+        self.grains.compact(keep)
         self.neighbors.remap(old_to_new, self.state.x)
-        self._derived_dirty = True
+        self._invalidate(timestep_check=False)  # fewer grains cannot lower the critical step
         return gone
 
-    def _grow_per_grain(self, old_n: int) -> None:
-        add = self.state.n - old_n
-        pad = lambda a, fill=0.0: np.concatenate(  # noqa: E731
-            [a, np.full((add,) + a.shape[1:], fill, dtype=a.dtype)]
-        )
-        self.f_ext = pad(self.f_ext)
-        self.fluid_u = pad(self.fluid_u)
-        self.fluid_n = pad(self.fluid_n, 1.0)
-        self.drag = pad(self.drag)
-        self.drag_beta = pad(self.drag_beta)
-        self.kn_grain = pad(self.kn_grain, self.model.grain_normal_stiffness)
-        self.ks_grain = pad(self.ks_grain, self.model.grain_shear_stiffness)
-        for name in ("plane_shear", "plane_fn", "cyl_shear", "cyl_fn"):
-            a = getattr(self, name)
-            extra = np.zeros((a.shape[0], add) + a.shape[2:])
-            setattr(self, name, np.ascontiguousarray(np.concatenate([a, extra], axis=1)))
+    # ------------------------------------------------------------ checkpoint protocol
+    def checkpoint_state(self) -> dict:
+        """The engine's state for a checkpoint: grains, per-grain arrays, clock, fluid
+        parameters and the pair shear histories.
+
+        The neighbour list is rebuilt first, so that the resumed run (which builds its
+        list afresh) continues from exactly this engine's state.
+        """
+        self.rebuild()
+        nb = self.neighbors
+        return {
+            "state": self.state.checkpoint_state(),
+            "grains": self.grains.checkpoint_state(),
+            "clock": self.clock.checkpoint_state(),
+            "fluid": {"drag_law": self.drag_law, "density": self.fluid_density,
+                      "viscosity": self.fluid_viscosity},
+            "pairs": {"first": nb.first, "second": nb.col, "shear": nb.shear},
+        }
+
+    def restore_state(self, saved) -> None:
+        """Continue from :meth:`checkpoint_state` (same walls and model).
+
+        Raises ``ValueError`` when the rebuilt neighbour list differs from the saved
+        one, ``KeyError`` when a part is missing.
+        """
+        self.state.restore_state(saved["state"])
+        self.grains.restore_state(saved["grains"])
+        self.clock.restore_state(saved["clock"])
+        fluid = saved["fluid"]
+        self.drag_law = drag_law(str(fluid["drag_law"])).name
+        self.fluid_density = float(fluid["density"])
+        self.fluid_viscosity = float(fluid["viscosity"])
+        self._invalidate()
+        self.neighbors = VerletList(self.state.x, self.state.radius, self.skin)
+        self.n_rebuilds += 1
+        pairs, nb = saved["pairs"], self.neighbors
+        if not (np.array_equal(nb.first, pairs["first"]) and np.array_equal(nb.col, pairs["second"])):
+            raise ValueError("the rebuilt neighbour list differs from the saved one")
+        nb.set_history(np.asarray(pairs["shear"]))
 
     # ------------------------------------------------------------ walls
     def remove_wall(self, name: str) -> None:
@@ -393,15 +515,17 @@ class DEMEngine:
         """Freeze the fluid seen by each grain until the next exchange.
 
         ``u`` interstitial velocity [m s-1] (n, 3), ``porosity`` (n,),
-        ``static_force`` pressure-gradient + buoyancy force [N] (n, 3).
+        ``static_force`` pressure-gradient + buoyancy force [N] (n, 3); ``drag`` a
+        registered drag law (:data:`erodem.coupling.drag.DRAG_LAWS`).
         """
         n = self.state.n
+        drag_law(drag)  # a registered name, or ValueError naming the allowed ones
         self.fluid_u = np.ascontiguousarray(np.asarray(u, np.float64).reshape(n, 3))
         self.fluid_n = np.ascontiguousarray(np.asarray(porosity, np.float64).reshape(n))
         self.f_ext = np.ascontiguousarray(np.asarray(static_force, np.float64).reshape(n, 3))
-        self._rho_f = float(density)
-        self._mu_f = float(viscosity)
-        self._drag_model = {"none": DRAG_NONE, "di_felice": DRAG_DI_FELICE}[drag]
+        self.fluid_density = float(density)
+        self.fluid_viscosity = float(viscosity)
+        self.drag_law = drag
 
     # -------------------------------------------------------- diagnostics
     def energy(self) -> dict[str, float]:
@@ -413,22 +537,19 @@ class DEMEngine:
         m g . x(t) relative to the origin.
         """
         s, nb = self.state, self.neighbors
-        if self._derived_dirty:
-            self._refresh_derived()
-        m = self._mass[:, None]
-        v_t = s.v - 0.5 * self.dt * s.force / m
-        w_t = s.omega - 0.5 * self.dt * s.torque / self._inertia[:, None]
+        mass, inertia = self._masses()
+        v_t = s.v - 0.5 * self.dt * s.force / mass[:, None]
+        w_t = s.omega - 0.5 * self.dt * s.torque / inertia[:, None]
         v_t[s.fixed != 0] = 0.0
         w_t[s.fixed != 0] = 0.0
         x_t = s.x - self.dt * s.v
-        elastic = _elastic_energy(
-            s.radius, self.kn_grain, self.ks_grain, nb.first, nb.col, nb.half_overlap,
-            nb.shear, self._params, self.plane_fn, self.plane_shear, self.cyl_fn, self.cyl_shear,
-        )
+        pkn, pks, wkn, wks = self._stiffness()
+        elastic = _elastic_energy(nb.half_overlap, nb.shear, pkn, pks, wkn, wks, self.plane_fn,
+                                  self.plane_shear, self.cyl_fn, self.cyl_shear)
         return {
             "kinetic": s.kinetic_energy(v_t, w_t),
             "elastic": float(elastic),
-            "gravitational": float(-np.sum(self._mass * (x_t @ self.gravity))),
+            "gravitational": float(-np.sum(mass * (x_t @ self.gravity))),
         }
 
     def unbalanced_force_ratio(self) -> float:
@@ -444,19 +565,14 @@ class DEMEngine:
         return float(resultant / contact.mean())
 
 
-def _elastic_energy(radius, kn_grain, ks_grain, first, col, half_overlap, shear, params,
-                    plane_fn, plane_shear, cyl_fn, cyl_shear):
+def _elastic_energy(half_overlap, shear, pkn, pks, wkn, wks, plane_fn, plane_shear, cyl_fn,
+                    cyl_shear):
     """Spring energy 1/2 k_n delta^2 + |F_s|^2/(2 k_s) over pairs and walls [J]."""
-    total = 0.0
-    for p in np.nonzero(half_overlap > 0)[0]:
-        i, j = first[p], col[p]
-        kn, ks = pair_stiffness(params, radius[i], radius[j], kn_grain[i], kn_grain[j],
-                                ks_grain[i], ks_grain[j])
-        delta = 2.0 * half_overlap[p]
-        total += 0.5 * kn * delta**2 + 0.5 * float(shear[p] @ shear[p]) / ks
+    on = half_overlap > 0
+    delta = 2.0 * half_overlap[on]
+    total = float(np.sum(0.5 * pkn[on] * delta**2 + 0.5 * np.sum(shear[on] ** 2, axis=1) / pks[on]))
     for fn_w, sh_w in ((plane_fn, plane_shear), (cyl_fn, cyl_shear)):
         for w in range(fn_w.shape[0]):
-            for i in np.nonzero(fn_w[w] > 0)[0]:
-                kn, ks = wall_stiffness(params, radius[i], kn_grain[i], ks_grain[i])
-                total += 0.5 * fn_w[w, i] ** 2 / kn + 0.5 * float(sh_w[w, i] @ sh_w[w, i]) / ks
+            i = fn_w[w] > 0
+            total += float(np.sum(0.5 * fn_w[w, i] ** 2 / wkn[i] + 0.5 * np.sum(sh_w[w, i] ** 2, axis=1) / wks[i]))
     return total

@@ -1,7 +1,10 @@
 """Schedules: the hydraulic-gradient loading i(t) and output intervals.
 
 Output writers and monitors run on :class:`TimeInterval` objects rather than
-``if step % n`` tests scattered through the loop.
+``if step % n`` tests scattered through the loop. A schedule counts in steps (the
+run's coupling exchanges), never in accumulated time: its k-th firing is at the step
+nearest to ``k x interval``, computed from k, so it fires at the same steps however
+long the run and wherever it was resumed.
 """
 
 from __future__ import annotations
@@ -48,16 +51,52 @@ class GradientSchedule:
         return 0
 
 
-@dataclass
 class TimeInterval:
-    """Fires at t = 0, interval, 2 interval, ... (simulated time [s])."""
+    """Fires at the steps nearest to t = 0, interval, 2 interval, ... (simulated time [s]).
 
-    interval: float
-    next_time: float = 0.0
+    Parameters
+    ----------
+    interval : float
+        Time between firings [s], > 0.
+    step : float
+        The step [s] the schedule is polled at (the fluid step of a run).
 
-    def due(self, t: float, dt: float = 0.0) -> bool:
-        return t + 0.5 * dt >= self.next_time
+    Notes
+    -----
+    The k-th firing is at step ``n_k = floor(k interval / step + 1/2)``; :meth:`due` is
+    true from that step on, until :meth:`advance` moves past it. An interval shorter
+    than the step fires at every step.
+    """
 
-    def advance(self, t: float) -> None:
-        while self.next_time <= t + 1e-12:
-            self.next_time += self.interval
+    def __init__(self, interval: float, step: float):
+        if not (interval > 0.0 and step > 0.0 and math.isfinite(interval) and math.isfinite(step)):
+            raise ValueError(f"interval = {interval!r} s, step = {step!r} s: both must be finite and > 0")
+        self.interval = float(interval)
+        self.step = float(step)
+        #: firings so far (the next one is the k-th, counting from 0)
+        self.k = 0
+
+    def step_of(self, k: int) -> int:
+        """Step of the k-th firing."""
+        return int(math.floor(k * self.interval / self.step + 0.5))
+
+    @property
+    def next_step(self) -> int:
+        """Step of the next firing."""
+        return self.step_of(self.k)
+
+    def due(self, n: int) -> bool:
+        """Whether step ``n`` is at or past the next firing."""
+        return n >= self.next_step
+
+    def advance(self, n: int) -> None:
+        """Move the next firing past step ``n``."""
+        while self.step_of(self.k) <= n:
+            self.k += 1
+
+    # ------------------------------------------------------------ checkpoint protocol
+    def checkpoint_state(self) -> dict:
+        return {"k": self.k}
+
+    def restore_state(self, saved) -> None:
+        self.k = int(saved["k"])

@@ -4,8 +4,13 @@ Everything in erodem is SI (m, kg, s, Pa, N). Constants live here so that kernel
 tests and docs read the same value.
 """
 
-#: Standard gravity [m s-2] (CGPM 1901, exact); gravity points along -z.
+#: Gravitational acceleration [m s-2] used throughout: the SPEC's rounded value (SPEC
+#: section "SI units"); gravity points along -z. It is not the CGPM standard gravity,
+#: :data:`CGPM_STANDARD_GRAVITY_M_S2`: the two differ by 0.035 %.
 STANDARD_GRAVITY_M_S2 = 9.81
+#: Standard acceleration of gravity g_n [m s-2] (3rd CGPM, 1901, exact by definition);
+#: for reference only - erodem uses the SPEC's rounded :data:`STANDARD_GRAVITY_M_S2`.
+CGPM_STANDARD_GRAVITY_M_S2 = 9.80665
 #: Gravity vector [m s-2]; z is up (SPEC section "SI units").
 GRAVITY_M_S2 = (0.0, 0.0, -STANDARD_GRAVITY_M_S2)
 

@@ -1,9 +1,14 @@
-"""A tiny seepage run end to end (seconds): bookkeeping, series, restart equality, report."""
+"""A tiny seepage run end to end (seconds): bookkeeping, series, restart equality, report,
+exact time, per-grain fields declared once, thread counts restored."""
 
 import json
 import shutil
+import tomllib
 import types
+from dataclasses import dataclass
 
+import h5py
+import numba
 import numpy as np
 import pytest
 
@@ -11,13 +16,23 @@ from erodem.config.scenario import parse_scenario_text
 from erodem.domain.walls import WallSet
 from erodem.io.outputs import read_series
 from erodem.simulation import COLUMNS, DEFAULT_SCENARIO, Simulation
-from erodem.state import ParticleState
+from erodem.state import ParticleState, grain_field
 
 DURATION = 2e-3  # s: 100 exchanges of 100 DEM steps
+#: issue 16: a run of duration T ends at T to this relative error
+EXACT_TIME_RTOL = 1e-15
 
 
-def _lattice_specimen():
-    """A loose lattice of 0.75 mm fines and a few 3 mm coarse grains in a 16 mm cylinder."""
+@dataclass
+class TaggedState(ParticleState):
+    """A state with one more per-grain field, declared like the others and nowhere else."""
+
+    tag: np.ndarray = grain_field("a dummy label", unit="-", dtype=np.int64, fill=-1)
+
+
+def _lattice_specimen(state_class=ParticleState, escapees=0):
+    """A loose lattice of 0.75 mm fines and a few 3 mm coarse grains in a 16 mm cylinder
+    (``escapees`` more fines above the outlet plane, eroded at the first exchange)."""
     R, rf, rc, H = 0.008, 0.375e-3, 1.5e-3, 0.010
     g = np.arange(-R + rf, R - rf + 1e-12, 2.04 * rf)
     gz = np.arange(rf, H - rf, 2.0 * rf)
@@ -27,10 +42,13 @@ def _lattice_specimen():
     coarse = np.array([[0.0, 0.0, 0.004], [0.004, 0.0, 0.007], [-0.003, -0.003, 0.002]])
     far = np.min(np.linalg.norm(p[:, None, :] - coarse[None], axis=2), axis=1) > rc + rf
     p = p[far][np.random.default_rng(0).random(far.sum()) < 0.6]
-    x = np.vstack([coarse, p])
-    r = np.concatenate([np.full(3, rc), np.full(len(p), rf)])
-    frac = np.concatenate([np.zeros(3, np.int32), np.ones(len(p), np.int32)])
-    state = ParticleState.from_arrays(x, r, 2650.0, fraction=frac)
+    above = np.column_stack([np.linspace(-0.004, 0.004, escapees), np.zeros(escapees),
+                             np.full(escapees, 0.021)])
+    x = np.vstack([coarse, p, above])
+    r = np.concatenate([np.full(3, rc), np.full(len(p) + escapees, rf)])
+    frac = np.concatenate([np.zeros(3, np.int32), np.ones(len(p) + escapees, np.int32)])
+    extra = {"tag": 7 * np.arange(len(r)) + 3} if state_class is TaggedState else {}
+    state = state_class.from_arrays(x, r, 2650.0, fraction=frac, **extra)
     walls = WallSet.container(2 * R, 0.02)
     return types.SimpleNamespace(state=state, walls=walls, report=types.SimpleNamespace(sample_height=H))
 
@@ -101,6 +119,65 @@ def test_resume_equals_uninterrupted(finished_run, tmp_path):
     assert len(a["time"]) == len(b["time"])  # no row lost or duplicated
     for c in COLUMNS:
         np.testing.assert_array_equal(a[c], b[c], err_msg=c)
+
+
+def test_time_is_exact_everywhere(finished_run):
+    """Series, summary and checkpoint times are exchanges x dt_f: the run ends at T."""
+    sim, run_dir, summary = finished_run
+    assert summary["simulated_time_s"] == pytest.approx(DURATION, rel=EXACT_TIME_RTOL, abs=0.0)
+    assert summary["exchanges"] * sim.model.fluid_dt == pytest.approx(DURATION, rel=EXACT_TIME_RTOL)
+    t = read_series(run_dir / "timeseries.csv")["time"]
+    np.testing.assert_allclose(t, 2e-4 * np.arange(11), rtol=EXACT_TIME_RTOL, atol=0.0)
+    with h5py.File(run_dir / "checkpoint.h5") as f:
+        assert f.attrs["time [s]"] == pytest.approx(1e-3, rel=EXACT_TIME_RTOL)  # the last before the end
+
+
+def test_resolved_scenario_beside_the_given_text(finished_run):
+    sim, run_dir, _ = finished_run
+    assert (run_dir / "scenario.toml").read_text() == sim.scenario_text
+    resolved = tomllib.loads((run_dir / "scenario.resolved.toml").read_text())
+    assert resolved == sim.scenario.to_toml_dict()
+    assert resolved["coupling"]["drag"] == "di_felice" and "max_steps" in resolved["sample"]["packing"]
+    with h5py.File(run_dir / "run.h5") as f:
+        assert f.attrs["scenario"] == sim.scenario_text
+        assert tomllib.loads(f.attrs["scenario_resolved"]) == resolved
+
+
+def test_a_new_per_grain_field_survives_removal_and_resume(tmp_path):
+    """A field added to the state (a subclass, one declaration) is compacted with the grains
+    as they erode, saved in checkpoints and restored on resume: the resumed run's series and
+    fields equal the uninterrupted run's."""
+    sc, text = _scenario()
+    whole = Simulation(sc, tmp_path / "whole", scenario_text=text,
+                       specimen=_lattice_specimen(TaggedState, escapees=4))
+    whole.run(progress=False)
+    s = whole.model.engine.state
+    assert isinstance(s, TaggedState) and whole.model.eroded.count == 4  # grains were removed
+    np.testing.assert_array_equal(s.tag, 7 * s.ids + 3)
+    resumed_dir = tmp_path / "resumed"
+    shutil.copytree(tmp_path / "whole", resumed_dir)
+    again = Simulation(sc, resumed_dir, scenario_text=text,
+                       specimen=_lattice_specimen(TaggedState, escapees=4))
+    again.run(resume=True, progress=False)
+    a, b = read_series(tmp_path / "whole" / "timeseries.csv"), read_series(resumed_dir / "timeseries.csv")
+    for c in COLUMNS:
+        np.testing.assert_array_equal(a[c], b[c], err_msg=c)
+    r = again.model.engine.state
+    for name, _ in TaggedState.grain_fields():
+        np.testing.assert_array_equal(getattr(r, name), getattr(s, name), err_msg=name)
+    with h5py.File(resumed_dir / "checkpoint.h5") as f:
+        assert "tag" in f["model/engine/state"]
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
+def test_a_run_leaves_the_callers_thread_count(tmp_path):
+    sc, text = _scenario()
+    text = text.replace(f"duration = {DURATION}", "duration = 2e-4").replace(
+        "wall_friction = 0.5", "wall_friction = 0.5\nthreads = 1")
+    numba.set_num_threads(2)
+    Simulation(parse_scenario_text(text), tmp_path, scenario_text=text,
+               specimen=_lattice_specimen()).run(progress=False)
+    assert numba.get_num_threads() == 2
 
 
 def test_report_files(finished_run):

@@ -7,11 +7,8 @@ import numpy as np
 import pytest
 
 from erodem.assess import GradingCurve, GradingError, read_scenario_sample
-from erodem.assess.grading import (
-    M_PER_MM,
-    SINGLE_DIAMETER_SPREAD,
-    GradingComponent,
-)
+from erodem.assess.grading import M_PER_MM, SINGLE_DIAMETER_SPREAD
+from erodem.config.grading import Fraction
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "gradings"
 MM = M_PER_MM
@@ -41,7 +38,7 @@ def test_csv_in_any_order_equals_fraction_grading():
 
 def test_mass_fractions_are_weights():
     halves = GradingCurve.from_fractions(
-        [{"diameter": 7.5e-3, "mass_fraction": 4.0}, {"diameter": 0.75e-3, "mass_fraction": 1.0}]
+        [{"diameter": 7.5e-3, "mass_fraction": 0.4}, {"diameter": 0.75e-3, "mass_fraction": 0.1}]
     )
     np.testing.assert_allclose(halves.percent_passing, [0.0, 20.0, 20.0, 100.0], atol=1e-12)
 
@@ -73,10 +70,13 @@ def test_uniform_range_is_linear_in_size():
     np.testing.assert_allclose(curve.percent_finer(d_mm * MM), exact, atol=1e-3)
 
 
-def test_components_accept_objects():
-    comp = GradingComponent(1e-3, 2e-3, 1.0, "log-uniform")
+def test_components_accept_the_one_grading_type():
+    """The scenario's own fractions (the packer's too) give the same curve as their keys."""
+    comp = Fraction.range(1e-3, 2e-3, 1.0, "log-uniform")
     curve = GradingCurve.from_fractions([comp])
     assert curve.size_at(50.0) / MM == pytest.approx(math.sqrt(2.0), rel=1e-12)
+    single = GradingCurve.from_fractions([Fraction.single(7.5e-3, 0.8), Fraction.single(0.75e-3, 0.2)])
+    np.testing.assert_allclose(single.size_m, GradingCurve.from_fractions(BINARY).size_m, rtol=1e-15)
 
 
 # ------------------------------------------------------------------- errors
@@ -111,15 +111,16 @@ def test_csv_errors_name_the_line(tmp_path):
 @pytest.mark.parametrize(
     ("component", "fragment"),
     [
-        ({"diameter": -1e-3, "mass_fraction": 1.0}, "grading[0].diameter = -0.001 m: must be > 0"),
+        ({"diameter": -1e-3, "mass_fraction": 1.0}, "grading[0].diameter = -0.001: Input should be greater than 0 m"),
         ({"diameter_min": 2e-3, "diameter_max": 1e-3, "mass_fraction": 1.0},
-         "diameter_max = 0.001 m: must exceed diameter_min"),
-        ({"diameter": 1e-3, "mass_fraction": 0.0}, "mass_fraction = 0: must be > 0"),
-        ({"diameter": 1e-3}, "needs mass_fraction"),
-        ({"diameter_min": 1e-3, "mass_fraction": 1.0}, "needs diameter, or both"),
+         "grading[0]: diameter_min = 0.002 m must be < diameter_max = 0.001 m"),
+        ({"diameter": 1e-3, "mass_fraction": 0.0}, "grading[0].mass_fraction = 0.0: Input should be greater than 0; allowed range is (0, 1]"),
+        ({"diameter": 1e-3}, "grading[0].mass_fraction: required key is missing"),
+        ({"diameter_min": 1e-3, "mass_fraction": 1.0}, "a range needs both diameter_min and diameter_max"),
         ({"diameter": 1e-3, "diameter_min": 1e-3, "mass_fraction": 1.0}, "not both"),
         ({"diameter": 1e-3, "mass_fraction": 1.0, "distribution": "normal"},
-         "distribution = 'normal': must be one of log-uniform, uniform"),
+         "grading[0].distribution = 'normal': Input should be 'log-uniform' or 'uniform'"),
+        ({"diameter": 1e-3, "mass_fraction": 1.0, "size": 2}, "grading[0].size = 2: unknown key"),
     ],
 )
 def test_bad_fraction_gradings_are_named(component, fragment):
@@ -138,19 +139,19 @@ def test_percent_below_the_curve_is_an_error():
 
 # ----------------------------------------------------------------- scenario
 SCENARIO = """
-title = "prototype"
-[container]
-diameter = 0.04
+name = "prototype"
+seed = 7
 [sample]
+container = { diameter = 0.04, height = 0.08 }
 density = 2650.0
 porosity = 0.3
-seed = 7
 grading = [
   { diameter = 7.5e-3, mass_fraction = 0.8 },
   { diameter_min = 0.675e-3, diameter_max = 0.825e-3, mass_fraction = 0.2, distribution = "log-uniform" },
 ]
 [loading]
-kind = "stepwise"
+gradient = { kind = "steps", start = 1.0, step = 1.0, period = 0.1 }
+duration = 0.8
 """
 
 
@@ -166,13 +167,19 @@ def test_scenario_sample(tmp_path):
 @pytest.mark.parametrize(
     ("text", "fragment"),
     [
-        ("[container]\nx = 1\n", "no [sample] table"),
-        ("[sample]\nporosity = 0.3\n", "[sample].grading must be a list"),
+        ("[container]\nx = 1\n", "sample: required key is missing"),
+        ("[container]\nx = 1\n", "container = {'x': 1}: unknown key"),
+        ("[sample]\nporosity = 0.3\n", "sample.grading: required by `erodem assess`"),
+        ("[sample]\ngrading = [{ diameter = 1e-3, mass_fraction = 1.0 }]\ndensity = 900.0\n",
+         "sample.density = 900: must exceed the water density"),
+        # the one schema: a key assess does not read is still checked
+        ("[sample]\ngrading = [{ diameter = 1e-3, mass_fraction = 1.0 }]\n[dem]\nfriction = -1.0\n",
+         "dem.friction = -1.0: Input should be greater than or equal to 0"),
         ("[sample]\ngrading = [{ diameter = 1e-3, mass_fraction = 1.0 }]\nporosity = 1.5\n",
          "sample.porosity = 1.5"),
         ("[sample]\ngrading = [{ diameter = 'big', mass_fraction = 1.0 }]\n",
-         "sample.grading[0].diameter = 'big': must be a number"),
-        ("[sample\n", "is not valid TOML"),
+         "sample.grading[0].diameter = 'big': Input should be a valid number"),
+        ("[sample\n", "not valid TOML"),
     ],
 )
 def test_bad_scenarios_are_named(tmp_path, text, fragment):

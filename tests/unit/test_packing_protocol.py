@@ -159,7 +159,10 @@ def test_contact_history_transfers_to_a_new_engine():
     ({"fines_placement": 1}, ["sample.packing.fines_placement", "string"]),
     ({"packing_stiffness_factor": 0.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
     ({"packing_stiffness_factor": 2.0}, ["sample.packing.packing_stiffness_factor", "(0, 1]"]),
-    ({"compaction_steps": 0}, ["sample.packing.compaction_steps", ">= 1"]),
+    ({"compaction_steps": 0}, ["sample.packing.compaction_steps", "greater than or equal to 1"]),
+    ({"compaction_steps": 1.5}, ["sample.packing.compaction_steps", "valid integer"]),
+    ({"lid_servo": 1}, ["sample.packing.lid_servo", "valid boolean"]),
+    ({"max_step": 10}, ["sample.packing.max_step", "unknown key", "did you mean 'max_steps'"]),
     ({"unbalanced_force_measure": "max"},
      ["sample.packing.unbalanced_force_measure", "'max'", "'mean'", "'by-fraction'"]),
 ])

@@ -70,7 +70,8 @@ def test_range_grading_volume_filled_closely():
 def test_grading_from_grains():
     r = np.array([1e-3, 1e-3, 0.5e-3, 0.4e-3])
     g = grading_from_grains(r, np.array([0, 0, 1, 1]))
-    assert [f.diameter_min for f in g.fractions] == [2e-3, 0.8e-3]
+    assert [f.d_min for f in g.fractions] == [2e-3, 0.8e-3]
+    assert g.fractions[0].is_single and not g.fractions[1].is_single
     assert sum(f.mass_fraction for f in g.fractions) == pytest.approx(1.0, abs=1e-15)
 
 
@@ -78,10 +79,10 @@ def test_grading_from_grains():
 @pytest.mark.parametrize("kw, words", [
     (dict(porosity=1.2), ["sample.porosity", "1.2", "(0, 1)"]),
     (dict(porosity=0.0), ["sample.porosity", "(0, 1)"]),
-    (dict(container_diameter=-0.01), ["sample.container.diameter", "> 0"]),
-    (dict(density=0.0), ["sample.density", "> 0"]),
-    (dict(seed=-1), ["seed", ">= 0"]),
-    (dict(grading=Grading([Fraction.single(-1e-3, 1.0)])), ["sample.grading[0].diameter", "> 0"]),
+    (dict(container_diameter=-0.01), ["sample.container.diameter", "-0.01", "greater than 0 m"]),
+    (dict(density=0.0), ["sample.density", "greater than 0 kg m-3"]),
+    (dict(seed=-1), ["seed = -1", "greater than or equal to 0"]),
+    (dict(grading=Grading([Fraction.single(-1e-3, 1.0)])), ["sample.grading[0].diameter", "greater than 0"]),
     (dict(grading=Grading([Fraction.range(2e-3, 1e-3, 1.0)])), ["diameter_max", "diameter_min"]),
     (dict(grading=Grading([Fraction.single(1e-3, 0.5), Fraction.single(2e-3, 0.4)])),
      ["sample.grading", "sum to 0.9", "sum to 1"]),
@@ -163,13 +164,20 @@ def test_scenario_parsing(tmp_path):
         'grading = [ { diameter = 7.5e-3, mass_fraction = 0.8 },'
         ' { diameter_min = 0.5e-3, diameter_max = 1e-3, mass_fraction = 0.2, distribution = "uniform" } ]\n'
         'density = 2650.0\nporosity = 0.35\n[sample.packing]\nmax_overlap_ratio = 0.02\n'
-        '[dem]\ntimestep = 1e-7\neffective_modulus = 1e9\nother_key = 3\n[fluid]\ncell = 0.005\n'
+        '[dem]\ntimestep = 1e-7\neffective_modulus = 1e9\n[fluid]\ncell_size = 0.005\n'
     )
     spec, dem, grains = load_scenario(p)
     assert spec.seed == 7 and spec.name == "t" and grains is None
     assert spec.grading.fractions[1].distribution == "uniform"
     assert spec.packing.max_overlap_ratio == 0.02
     assert dem.timestep == 1e-7 and dem.effective_modulus == 1e9
+    # the one schema: `erodem pack` refuses a key of any table that `erodem run` would refuse
+    p.write_text(p.read_text().replace("cell_size", "cell").replace("effective_modulus = 1e9",
+                                                                     "effective_modulus = 1e9\nother_key = 3"))
+    with pytest.raises(SpecimenError) as err:
+        load_scenario(p)
+    assert "dem.other_key = 3: unknown key" in str(err.value)
+    assert "fluid.cell = 0.005: unknown key; did you mean 'cell_size'?" in str(err.value)
 
 
 def test_scenario_unknown_packing_key(tmp_path):
@@ -177,5 +185,6 @@ def test_scenario_unknown_packing_key(tmp_path):
     p.write_text('[sample]\ncontainer = { diameter = 0.02, height = 0.04 }\n'
                  'grading = [ { diameter = 1e-3, mass_fraction = 1.0 } ]\n'
                  '[sample.packing]\nmax_overlap = 0.02\n')
-    with pytest.raises(SpecimenError, match="unknown key.*max_overlap.*allowed"):
+    with pytest.raises(SpecimenError, match="sample.packing.max_overlap = 0.02: unknown key; "
+                                            "did you mean 'max_overlap_ratio'"):
         load_scenario(p)

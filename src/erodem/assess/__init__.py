@@ -14,11 +14,11 @@ from erodem.assess.assessment import CRITERIA, D_VALUE_PERCENTS, Assessment, ass
 from erodem.assess.criteria import NOT_COVERED, STABLE, UNSTABLE
 from erodem.assess.grading import (
     DEFAULT_SPECIFIC_GRAVITY,
-    GradingComponent,
     GradingCurve,
     GradingError,
     ScenarioSample,
     read_scenario_sample,
+    scenario_sample,
 )
 
 __all__ = [
@@ -29,10 +29,10 @@ __all__ = [
     "STABLE",
     "UNSTABLE",
     "Assessment",
-    "GradingComponent",
     "GradingCurve",
     "GradingError",
     "ScenarioSample",
     "assess",
     "read_scenario_sample",
+    "scenario_sample",
 ]

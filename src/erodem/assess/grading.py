@@ -15,8 +15,9 @@ curve is flat (a gap), ``size_at`` returns the *smallest* size reaching p.
 
 Gradings given as mass fractions (:meth:`GradingCurve.from_fractions`)
 ------------------------------------------------------------------------
-Each component carries a mass fraction (used as a weight: the fractions are normalised
-by their sum) spread uniformly over a diameter range:
+A scenario's grading is a list of the one grading type,
+:class:`erodem.config.grading.Fraction`; each carries a mass fraction (used as a weight:
+the fractions are normalised by their sum) spread over a diameter range:
 
 * ``distribution = "log-uniform"`` (default): mass uniform in log(diameter), so the
   component's mass-passing curve rises linearly in log(size) across the range; the
@@ -37,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from erodem.config.errors import ScenarioError
+from erodem.config.grading import Fraction
 from erodem.units import QUARTZ_DENSITY_KG_M3, WATER_DENSITY_KG_M3
 
 #: Metres per millimetre (sieve tables are in mm).
@@ -51,54 +54,15 @@ UNIFORM_RANGE_POINTS = 257
 #: Round-off allowance [percentage points] when checking 0 <= F <= 100, monotonicity and
 #: that the curve reaches 100 %.
 PERCENT_TOLERANCE = 1.0e-9
-#: Closed set of mass distributions within a diameter range.
-DISTRIBUTIONS = ("log-uniform", "uniform")
 #: Header of a sieve CSV file (columns in any order; other columns are ignored).
 CSV_COLUMNS = ("size_mm", "percent_passing")
 #: Default specific gravity of the grains, G_s = rho_s / rho_w (quartz, SPEC section 2).
 DEFAULT_SPECIFIC_GRAVITY = QUARTZ_DENSITY_KG_M3 / WATER_DENSITY_KG_M3
 
 
-class GradingError(ValueError):
-    """A grading that cannot be read or assessed.
-
-    The message names the field or row, the offending value and what is allowed.
-    """
-
-
-@dataclass(frozen=True)
-class GradingComponent:
-    """One component of a grading given by mass fractions.
-
-    Attributes
-    ----------
-    diameter_min_m, diameter_max_m : float
-        Diameter range [m], 0 < min < max.
-    mass_fraction : float
-        Weight of the component (> 0); weights are normalised over the grading.
-    distribution : str
-        ``"log-uniform"`` (mass uniform in log diameter) or ``"uniform"`` (in diameter).
-    """
-
-    diameter_min_m: float
-    diameter_max_m: float
-    mass_fraction: float
-    distribution: str = "log-uniform"
-
-    def passing_fraction(self, size_m: np.ndarray) -> np.ndarray:
-        """Fraction (0-1) of this component's mass finer than ``size_m`` [m]."""
-        lo, hi = self.diameter_min_m, self.diameter_max_m
-        if self.distribution == "log-uniform":
-            t = (np.log(size_m) - math.log(lo)) / (math.log(hi) - math.log(lo))
-        else:
-            t = (size_m - lo) / (hi - lo)
-        return np.clip(t, 0.0, 1.0)
-
-    def breakpoints_m(self) -> np.ndarray:
-        """Sizes [m] at which the combined curve is tabulated for this component."""
-        if self.distribution == "uniform":
-            return np.linspace(self.diameter_min_m, self.diameter_max_m, UNIFORM_RANGE_POINTS)
-        return np.array([self.diameter_min_m, self.diameter_max_m])
+#: the assessment's name for the one input error (:class:`~erodem.config.errors.ScenarioError`):
+#: the message names the field or row, the offending value and what is allowed
+GradingError = ScenarioError
 
 
 @dataclass(frozen=True)
@@ -110,7 +74,7 @@ class ScenarioSample:
     curve : GradingCurve
         From ``[sample].grading``.
     porosity : float or None
-        ``[sample].porosity`` (or ``target_porosity``) [-], default n for Terzaghi's i_c.
+        ``[sample].porosity`` [-], default n for Terzaghi's i_c.
     specific_gravity : float
         ``[sample].density`` / rho_w [-]; :data:`DEFAULT_SPECIFIC_GRAVITY` if absent.
     """
@@ -282,25 +246,26 @@ class GradingCurve:
 
         Parameters
         ----------
-        components : iterable of mapping or object
-            Each has ``mass_fraction`` and either ``diameter`` (a single size, taken as the
-            +-10 % log-uniform range) or ``diameter_min`` and ``diameter_max``, plus an
-            optional ``distribution`` (``"log-uniform"``, default, or ``"uniform"``). Keys
-            of a mapping or attributes of an object; diameters in metres.
-            :class:`GradingComponent` instances are accepted as they are.
+        components : iterable of Fraction or mapping
+            The one grading type (:class:`erodem.config.grading.Fraction`), or mappings
+            of its keys (checked with its rules): ``mass_fraction`` and either
+            ``diameter`` (a single size, taken as the +-10 % log-uniform range) or
+            ``diameter_min`` and ``diameter_max``, plus an optional ``distribution``
+            (``"log-uniform"``, default, or ``"uniform"``); diameters in metres. The
+            mass fractions are weights (normalised by their sum).
         source : str
             Description kept on the curve.
         field : str
             Name of the list in error messages (e.g. ``"sample.grading"``).
         """
-        parsed = [_parse_component(c, f"{field}[{i}]") for i, c in enumerate(components)]
+        parsed = [_ranged(_fraction(c, f"{field}[{i}]")) for i, c in enumerate(components)]
         if not parsed:
             raise GradingError(f"{field} is empty: give at least one (diameter, mass_fraction)")
         weights = np.array([c.mass_fraction for c in parsed])
-        sizes = np.unique(np.concatenate([c.breakpoints_m() for c in parsed]))
+        sizes = np.unique(np.concatenate([_breakpoints(c) for c in parsed]))
         passing = np.zeros_like(sizes)
         for c, w in zip(parsed, weights, strict=True):
-            passing += w * c.passing_fraction(sizes)
+            passing += w * c.mass_passing(sizes)
         percent = 100.0 * passing / weights.sum()
         return cls.from_table(sizes, percent, source=source)
 
@@ -368,96 +333,58 @@ class GradingCurve:
 
 
 def read_scenario_sample(path: str | Path) -> ScenarioSample:
-    """Read ``[sample]`` of a scenario TOML: grading (m), porosity and density (kg m-3).
+    """Read a scenario TOML with the one schema (every table checked, as ``erodem check
+    --for assess`` does) and return what the assessment takes from its ``[sample]``."""
+    from erodem.config.scenario import load_scenario
 
-    Only ``grading``, ``density`` and ``porosity`` (or ``target_porosity``) are read; other
-    sections and keys are left to the scenario validator.
-    """
-    from erodem.config.toml import read_toml
+    return scenario_sample(load_scenario(path, purpose="assess"), source=str(path))
 
-    path = Path(path)
-    doc = read_toml(path, GradingError)
-    sample = doc.get("sample")
-    if not isinstance(sample, Mapping):
-        raise GradingError(f"{path}: no [sample] table; the grading is read from [sample].grading")
-    grading = sample.get("grading")
-    if not isinstance(grading, list):
+
+def scenario_sample(scenario, source: str = "") -> ScenarioSample:
+    """The grading curve, porosity and specific gravity of a validated scenario."""
+    sample = scenario.sample
+    if sample.grading is None:
+        raise GradingError("sample.grading: required by `erodem assess` "
+                           "(a list of { diameter = ..., mass_fraction = ... } [m])")
+    if not sample.density > WATER_DENSITY_KG_M3:
         raise GradingError(
-            f"{path}: [sample].grading must be a list of {{ diameter = ..., mass_fraction = ... }} "
-            f"tables, got {type(grading).__name__ if grading is not None else 'nothing'}"
+            f"sample.density = {sample.density:g}: must exceed the water density "
+            f"{WATER_DENSITY_KG_M3:g} kg/m3 (the criteria use G_s - 1)"
         )
-    curve = GradingCurve.from_fractions(grading, source=str(path), field="sample.grading")
-    porosity = sample.get("porosity", sample.get("target_porosity"))
-    if porosity is not None:
-        porosity = _number(porosity, "sample.porosity")
-        if not 0.0 < porosity < 1.0:
-            raise GradingError(f"sample.porosity = {porosity:g}: must lie strictly between 0 and 1")
-    specific_gravity = DEFAULT_SPECIFIC_GRAVITY
-    if "density" in sample:
-        density = _number(sample["density"], "sample.density")
-        if not density > WATER_DENSITY_KG_M3:
-            raise GradingError(
-                f"sample.density = {density:g} kg/m3: must exceed the water density "
-                f"{WATER_DENSITY_KG_M3:g} kg/m3"
-            )
-        specific_gravity = density / WATER_DENSITY_KG_M3
-    return ScenarioSample(curve=curve, porosity=porosity, specific_gravity=specific_gravity)
+    curve = GradingCurve.from_fractions(sample.grading, source=source, field="sample.grading")
+    return ScenarioSample(curve=curve, porosity=sample.porosity,
+                          specific_gravity=sample.density / WATER_DENSITY_KG_M3)
 
 
 # ---------------------------------------------------------------------- helpers
-def _number(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise GradingError(f"{name} = {value!r}: must be a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise GradingError(f"{name} = {value!r}: must be finite")
-    return value
+def _fraction(component: object, name: str) -> Fraction:
+    """One grading entry as the one grading type, checked with its rules."""
+    from pydantic import ValidationError
+
+    from erodem.config.scenario import explain
+
+    if isinstance(component, Fraction):  # perhaps built unchecked (Fraction.single, .range)
+        component = component.model_dump(exclude_none=True)
+    if not isinstance(component, Mapping):
+        raise GradingError(f"{name} = {component!r}: must be a table "
+                           f"{{ diameter = ..., mass_fraction = ... }}")
+    try:
+        return Fraction.model_validate(component)
+    except ValidationError as err:
+        raise GradingError("\n".join(explain(err, prefix=name, model=Fraction))) from None
 
 
-def _get(component: object, key: str) -> object:
-    if isinstance(component, Mapping):
-        return component.get(key)
-    return getattr(component, key, None)
+def _ranged(f: Fraction) -> Fraction:
+    """A single diameter d as the log-uniform range [(1 - s) d, (1 + s) d]."""
+    if not f.is_single:
+        return f
+    s = SINGLE_DIAMETER_SPREAD
+    return Fraction(diameter_min=(1.0 - s) * f.diameter, diameter_max=(1.0 + s) * f.diameter,
+                    mass_fraction=f.mass_fraction, distribution="log-uniform")
 
 
-def _parse_component(component: object, name: str) -> GradingComponent:
-    """One grading entry -> :class:`GradingComponent` (diameters in metres)."""
-    if isinstance(component, GradingComponent):
-        return component
-    diameter = _get(component, "diameter")
-    dmin, dmax = _get(component, "diameter_min"), _get(component, "diameter_max")
-    if diameter is not None and (dmin is not None or dmax is not None):
-        raise GradingError(
-            f"{name}: give either diameter or diameter_min/diameter_max, not both"
-        )
-    if diameter is not None:
-        d = _number(diameter, f"{name}.diameter")
-        if d <= 0.0:
-            raise GradingError(f"{name}.diameter = {d:g} m: must be > 0")
-        dmin, dmax = (1.0 - SINGLE_DIAMETER_SPREAD) * d, (1.0 + SINGLE_DIAMETER_SPREAD) * d
-    elif dmin is not None and dmax is not None:
-        dmin = _number(dmin, f"{name}.diameter_min")
-        dmax = _number(dmax, f"{name}.diameter_max")
-        if dmin <= 0.0:
-            raise GradingError(f"{name}.diameter_min = {dmin:g} m: must be > 0")
-        if dmax <= dmin:
-            raise GradingError(
-                f"{name}.diameter_max = {dmax:g} m: must exceed diameter_min = {dmin:g} m"
-            )
-    else:
-        raise GradingError(
-            f"{name}: needs diameter, or both diameter_min and diameter_max (metres)"
-        )
-    fraction = _get(component, "mass_fraction")
-    if fraction is None:
-        raise GradingError(f"{name}: needs mass_fraction")
-    fraction = _number(fraction, f"{name}.mass_fraction")
-    if fraction <= 0.0:
-        raise GradingError(f"{name}.mass_fraction = {fraction:g}: must be > 0")
-    distribution = _get(component, "distribution")
-    distribution = "log-uniform" if distribution is None else distribution
-    if distribution not in DISTRIBUTIONS:
-        raise GradingError(
-            f"{name}.distribution = {distribution!r}: must be one of {', '.join(DISTRIBUTIONS)}"
-        )
-    return GradingComponent(dmin, dmax, fraction, str(distribution))
+def _breakpoints(f: Fraction) -> np.ndarray:
+    """Sizes [m] at which the combined curve is tabulated for this range."""
+    if f.distribution == "uniform":
+        return np.linspace(f.d_min, f.d_max, UNIFORM_RANGE_POINTS)
+    return np.array([f.d_min, f.d_max])

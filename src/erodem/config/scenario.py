@@ -1,11 +1,19 @@
-"""Scenario files (TOML): validated eagerly, frozen, printable into every output.
+"""The scenario schema: one validated model of a scenario file, read by every command.
 
-A scenario names the specimen (generated from a grading, or loaded from a file),
-the DEM and fluid parameters, the coupling interval, the hydraulic-gradient
-schedule and the output intervals. Every key has a unit in its description and
-a closed set of allowed values; unknown keys are rejected with the closest valid
-key. :func:`load_scenario` raises :class:`ScenarioError` whose message lists
-every problem as ``section.key = value: what is allowed``.
+A scenario names the specimen (``[sample]``: generated from a grading, or loaded from a
+file, with the packing parameters ``[sample.packing]``), the DEM parameters (``[dem]``),
+the fluid (``[fluid]``), the coupling (``[coupling]``), the hydraulic-gradient schedule
+(``[loading]``) and the output intervals (``[output]``). ``erodem check``, ``pack``,
+``run`` and ``assess`` all read it through :func:`load_scenario`, and so do the sweep
+and the Python API. Every key has its unit in its description and a rule; unknown keys
+are refused in every table with the nearest valid key. Problems raise
+:class:`~erodem.config.errors.ScenarioError`, whose message lists each as
+``section.key = value: rule``.
+
+What a command needs beyond the schema (``[loading]`` for a run; container, grading and
+porosity to pack; grains that fit the container) is checked by
+:meth:`Scenario.require` for that command. The validated scenario is frozen and
+resolved (every default filled in): :meth:`Scenario.to_toml` writes it into each run.
 """
 
 from __future__ import annotations
@@ -13,11 +21,28 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+import types
+import typing
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from erodem.config.errors import ScenarioError, problem
+from erodem.config.grading import MASS_FRACTION_SUM_TOL, Fraction, Grading
+from erodem.config.types import (
+    Count,
+    Flag,
+    NonNegative,
+    Number,
+    OpenUnit,
+    Positive,
+    UnitDamping,
+    bounded,
+    choice,
+)
+from erodem.contact.linear import CONTACT_MODELS
+from erodem.coupling.drag import DRAG_LAWS
 from erodem.units import (
     DEFAULT_EFFECTIVE_MODULUS_PA,
     DEFAULT_FRICTION,
@@ -27,137 +52,226 @@ from erodem.units import (
     WATER_VISCOSITY_PA_S,
 )
 
+__all__ = [
+    "Container", "Coupling", "Dem", "Fluid", "Fraction", "Gradient", "Loading", "Output", "Packing",
+    "PURPOSES", "Sample", "Scenario", "ScenarioError", "explain", "load_scenario",
+    "parse_scenario_text",
+]
+
 #: relative tolerance when checking fluid.timestep = coupling.interval x dem.timestep
 TIMESTEP_CONSISTENCY_RTOL = 1e-9
+#: what a scenario can be read for (:meth:`Scenario.require`)
+PURPOSES = ("run", "pack", "assess", "check")
+#: sample files the run loads as they are (a packed specimen); anything else is a grain CSV
+SPECIMEN_SUFFIXES = (".h5", ".hdf5")
+#: keys that were renamed: (table, old key) -> the key to use
+RENAMED_KEYS = {("sample", "grains"): "file"}
 
-
-class ScenarioError(ValueError):
-    """An invalid scenario; the message names each bad key, its value and what is allowed."""
+# ------------------------------------------------------------------ defaults
+#: run time step of the reference scenarios [s] (SPEC section 5)
+DEFAULT_TIMESTEP_S = 2.0e-7
+#: Cundall local damping used to settle samples (SPEC section 1)
+PACKING_LOCAL_DAMPING = 0.7
+#: equilibrium: mean unbalanced-force ratio below this (SPEC section 2)
+DEFAULT_UNBALANCED_FORCE_TOL = 1.0e-4
+#: equilibrium: largest overlap / smaller radius below this (docs/dem.md: typical < 1 %)
+DEFAULT_MAX_OVERLAP_RATIO = 0.01
+#: largest overlap / smaller radius that one radius-growth stage may create
+DEFAULT_GROWTH_OVERLAP_RATIO = 0.05
+#: radii at placement, as a fraction of the final radii (retried smaller if needed)
+DEFAULT_INITIAL_RADIUS_SCALE = 0.8
+#: packing step as a fraction of the critical step (a common choice for the centred
+#: difference scheme with local damping: 0.2-0.5, e.g. Itasca's PFC manual; 0.3 keeps
+#: margin for new contacts between checks)
+DEFAULT_TIMESTEP_SAFETY = 0.3
+#: gravity x this at the start of settling (docs/specimen.md: settling to 1e-4 takes
+#: ~sqrt(factor) fewer steps; measured 9x fewer on the small test specimen with 100)
+DEFAULT_SETTLING_GRAVITY_FACTOR = 10.0
+#: geometric unloading stages from the raised gravity back to g (measured: 4 stages
+#: settle in 0.45x the steps of a one-step release, whose sudden unloading makes the
+#: over-stressed shear springs slip)
+DEFAULT_UNLOADING_STAGES = 2
+#: unbalanced-force ratio that ends the skeleton deposition (a rough rest is enough:
+#: the fines are grown and the whole sample settled after it)
+DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL = 1.0e-2
+#: most steps of the skeleton deposition (measured on the small test specimen: a
+#: budget of 50k left the skeleton still falling, at a ratio of 0.5)
+DEFAULT_DEPOSITION_STEPS = 200_000
+#: skeleton deposition friction (measured on the small test specimen: 0.1 settles in
+#: 200k steps to 5e-3 where 0 still slides at 1e-1, and packs as dense, n 0.411 vs 0.419)
+DEFAULT_DEPOSITION_FRICTION = 0.1
+#: packing stiffness / the run's while sifted fines are compacted and settled
+#: (measured on the test model: at 0.01 x E* the packing step is 18x the run's, and
+#: the frictionless fines bed compacted in 100k steps; stiffened back in stages)
+DEFAULT_PACKING_STIFFNESS_FACTOR = 0.01
+#: most steps of the sifted fines' frictionless compaction (measured on the test
+#: model at 0.01 x E*, 10 g: the bed's mean height stopped falling after ~80k steps)
+DEFAULT_COMPACTION_STEPS = 100_000
+#: stages of the return from the packing stiffness to the run's (x 10 each at 0.01)
+DEFAULT_STIFFENING_STAGES = 2
+#: allowed values of sample.packing.fines_placement (docs/specimen.md)
+FINES_PLACEMENTS = ("auto", "sifted", "uniform")
+#: allowed values of sample.packing.unbalanced_force_measure (docs/specimen.md):
+#: "mean", PFC's mean ratio over all grains and contacts (issue 3's definition);
+#: "by-fraction", that ratio within every grading fraction, the largest counted
+UNBALANCED_FORCE_MEASURES = ("mean", "by-fraction")
 
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Length = bounded(gt=0.0, unit="m")
+AtLeastOne = bounded(ge=1.0)
 
 
+# ------------------------------------------------------------------ [sample]
 class Container(_Section):
-    diameter: PositiveFloat = Field(description="inner diameter of the cylinder [m]")
-    height: PositiveFloat = Field(description="sample height to fill [m]")
-
-
-class GradingFraction(_Section):
-    """One fraction: a single ``diameter`` or a range ``diameter_min``..``diameter_max`` [m]."""
-
-    mass_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = Field(description="share of the solid mass [-]")
-    diameter: PositiveFloat | None = Field(None, description="single grain diameter [m]")
-    diameter_min: PositiveFloat | None = Field(None, description="smallest diameter of a range [m]")
-    diameter_max: PositiveFloat | None = Field(None, description="largest diameter of a range [m]")
-    distribution: Literal["uniform", "log-uniform"] = "uniform"
-
-    @model_validator(mode="after")
-    def _one_size_form(self):
-        single = self.diameter is not None
-        ranged = self.diameter_min is not None or self.diameter_max is not None
-        if single == ranged:
-            raise ValueError("give either 'diameter' or both 'diameter_min' and 'diameter_max'")
-        if ranged and (self.diameter_min is None or self.diameter_max is None):
-            raise ValueError("a range needs both 'diameter_min' and 'diameter_max'")
-        if ranged and not self.diameter_min < self.diameter_max:
-            raise ValueError(
-                f"diameter_min = {self.diameter_min} must be < diameter_max = {self.diameter_max}"
-            )
-        return self
+    diameter: Length = Field(description="inner diameter of the cylinder [m]")
+    height: Length = Field(description="sample height to fill (the lid's position) [m]")
 
 
 class Packing(_Section):
-    """Packing parameters, passed to the specimen generator as they are."""
+    """How the specimen is packed (deposition, fines grown in the voids, settling;
+    docs/specimen.md). Every key has a default; see
+    :class:`erodem.specimen.spec.PackingParameters` for what each one does."""
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    initial_radius_scale: OpenUnit = Field(DEFAULT_INITIAL_RADIUS_SCALE,
+                                           description="radii at placement / final radii [-]")
+    growth_overlap_ratio: OpenUnit = Field(DEFAULT_GROWTH_OVERLAP_RATIO,
+                                           description="overlap one growth stage may create / smaller radius [-]")
+    stage_steps: Count = Field(2000, description="most steps after one growth stage")
+    expansion_friction: NonNegative = Field(0.0, description="friction while uniform fines grow [-]")
+    local_damping: UnitDamping = Field(PACKING_LOCAL_DAMPING, description="Cundall alpha while packing [-]")
+    timestep_factor: AtLeastOne = Field(50.0, description="largest packing step / the run's step [-]")
+    timestep_safety: OpenUnit = Field(DEFAULT_TIMESTEP_SAFETY, description="packing step / critical step [-]")
+    settling_gravity_factor: AtLeastOne = Field(DEFAULT_SETTLING_GRAVITY_FACTOR,
+                                                description="gravity multiple at the start of settling [-]")
+    unloading_stages: Count = Field(DEFAULT_UNLOADING_STAGES, description="stages back to plain gravity")
+    deposition_friction: NonNegative = Field(DEFAULT_DEPOSITION_FRICTION,
+                                             description="friction while the skeleton is deposited [-]")
+    deposition_unbalanced_force_tol: Positive = Field(DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL,
+                                                      description="ratio that ends the deposition [-]")
+    deposition_steps: Count = Field(DEFAULT_DEPOSITION_STEPS, description="most steps of the deposition")
+    fines_placement: choice(*FINES_PLACEMENTS) = Field("auto", description="where the fines go in the skeleton")
+    compaction_friction: NonNegative = Field(0.0, description="friction of sifted fines while they compact [-]")
+    compaction_steps: Count = Field(DEFAULT_COMPACTION_STEPS, description="most steps of the compaction")
+    packing_stiffness_factor: bounded(gt=0.0, le=1.0) = Field(
+        DEFAULT_PACKING_STIFFNESS_FACTOR, description="packing stiffness / the run's (1: the run's) [-]")
+    stiffening_stages: Count = Field(DEFAULT_STIFFENING_STAGES, description="stages back to the run's stiffness")
+    unbalanced_force_tol: Positive = Field(DEFAULT_UNBALANCED_FORCE_TOL,
+                                           description="equilibrium: unbalanced-force ratio below this [-]")
+    unbalanced_force_measure: choice(*UNBALANCED_FORCE_MEASURES) = Field(
+        "mean", description="which unbalanced-force ratio")
+    max_overlap_ratio: OpenUnit = Field(DEFAULT_MAX_OVERLAP_RATIO,
+                                        description="equilibrium: largest overlap / smaller radius below this [-]")
+    check_interval: Count = Field(500, description="steps between equilibrium checks")
+    max_steps: Count = Field(2_000_000, description="settling budget per stage [steps]")
+    final_steps: Count = Field(2000, description="steps at the run's step after equilibrium")
+    porosity_bands: Count = Field(4, description="height bands of the porosity profile")
+    lid_servo: Flag = Field(True, description="the lid follows the grains")
+    remove_lid: Flag = Field(False, description="remove the lid after packing and settle again")
+    placement_retry_factor: OpenUnit = Field(0.95, description="radius scale factor per placement retry [-]")
 
 
 class Sample(_Section):
     """Either generate (container, grading, density, porosity) or load (``file``)."""
 
-    file: str | None = Field(None, description="specimen HDF5 or grain CSV (x, y, z, radius[, fraction])")
+    file: str | None = Field(None, description="specimen HDF5 (loaded as packed) or grain CSV "
+                                               "(x, y, z, radius[, fraction]; `erodem pack` settles it)")
     container: Container | None = None
-    grading: list[GradingFraction] | None = None
-    density: PositiveFloat = Field(QUARTZ_DENSITY_KG_M3, description="grain density [kg m-3]")
-    porosity: Annotated[float, Field(gt=0.0, lt=1.0)] | None = Field(None, description="target porosity [-]")
-    packing: Packing | None = None
+    grading: list[Fraction] | None = Field(None, min_length=1, description="fractions by mass")
+    density: bounded(gt=0.0, unit="kg m-3") = Field(QUARTZ_DENSITY_KG_M3, description="grain density [kg m-3]")
+    porosity: OpenUnit | None = Field(None, description="target porosity n0 [-]")
+    packing: Packing = Packing()
 
-    @model_validator(mode="after")
-    def _generate_or_load(self):
-        if self.file is None:
-            missing = [k for k in ("container", "grading", "porosity") if getattr(self, k) is None]
-            if missing:
-                raise ValueError(
-                    f"to generate a specimen give {', '.join(missing)}; or give 'file' to load one"
-                )
-            total = sum(f.mass_fraction for f in self.grading)
-            if abs(total - 1.0) > 1e-6:
-                raise ValueError(f"grading mass fractions sum to {total:.6g}; they must sum to 1")
-        elif self.container is None and not str(self.file).endswith((".h5", ".hdf5")):
-            raise ValueError("a grain CSV carries no container: give 'container' (diameter, height)")
-        return self
+    @field_validator("grading")
+    @classmethod
+    def _grading_sums_to_one(cls, grading):
+        if grading is not None:
+            total = sum(f.mass_fraction for f in grading)
+            if abs(total - 1.0) > MASS_FRACTION_SUM_TOL:
+                raise ValueError(f"grading mass fractions sum to {total:.6g}; they must sum to 1 "
+                                 f"(within {MASS_FRACTION_SUM_TOL:g})")
+        return grading
+
+    @property
+    def is_specimen_file(self) -> bool:
+        """Whether ``file`` is a packed specimen (HDF5), to be loaded as it is."""
+        return self.file is not None and Path(self.file).suffix.lower() in SPECIMEN_SUFFIXES
+
+    def resolved_file(self, base_dir: str | Path | None) -> Path:
+        """``file`` relative to ``base_dir`` (the scenario's folder); it must exist."""
+        path = Path(self.file)
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        if not path.exists():
+            raise ScenarioError(problem("sample.file", str(path), "no such file"))
+        return path
+
+    def grading_spec(self) -> Grading:
+        """The grading as a :class:`~erodem.config.grading.Grading`."""
+        return Grading(self.grading)
 
 
+# ------------------------------------------------------------------ [dem], [fluid], [coupling]
 class Dem(_Section):
-    timestep: PositiveFloat = Field(2e-7, description="DEM time step [s]")
-    effective_modulus: PositiveFloat = Field(DEFAULT_EFFECTIVE_MODULUS_PA, description="E* [Pa]")
-    stiffness_ratio: PositiveFloat = Field(DEFAULT_STIFFNESS_RATIO, description="kappa* = kn/ks [-]")
-    friction: NonNegativeFloat = Field(DEFAULT_FRICTION, description="grain friction coefficient [-]")
-    wall_friction: NonNegativeFloat = Field(DEFAULT_FRICTION, description="wall friction coefficient [-]")
-    local_damping: Annotated[float, Field(ge=0.0, lt=1.0)] = Field(0.0, description="Cundall alpha [-]")
-    normal_damping: Annotated[float, Field(ge=0.0, lt=1.0)] = Field(0.0, description="beta_n [-]")
-    shear_damping: Annotated[float, Field(ge=0.0, lt=1.0)] = Field(0.0, description="beta_s [-]")
-    fixed: bool = Field(False, description="grains do not move (fixed-bed permeability runs)")
-    force_timestep: bool = Field(False, description="run even above the critical time step")
-    threads: Annotated[int, Field(ge=1)] | None = Field(None, description="Numba threads")
+    timestep: bounded(gt=0.0, unit="s") = Field(DEFAULT_TIMESTEP_S, description="DEM time step [s]")
+    contact_model: choice(*CONTACT_MODELS) = Field("linear", description="registered contact model")
+    effective_modulus: bounded(gt=0.0, unit="Pa") = Field(DEFAULT_EFFECTIVE_MODULUS_PA, description="E* [Pa]")
+    stiffness_ratio: Positive = Field(DEFAULT_STIFFNESS_RATIO, description="kappa* = kn/ks [-]")
+    friction: NonNegative = Field(DEFAULT_FRICTION, description="grain friction coefficient [-]")
+    wall_friction: NonNegative = Field(DEFAULT_FRICTION, description="wall friction coefficient [-]")
+    local_damping: UnitDamping = Field(0.0, description="Cundall alpha [-]")
+    normal_damping: UnitDamping = Field(0.0, description="beta_n [-]")
+    shear_damping: UnitDamping = Field(0.0, description="beta_s [-]")
+    fixed: Flag = Field(False, description="grains do not move (fixed-bed permeability runs)")
+    force_timestep: Flag = Field(False, description="run even above the critical time step")
+    threads: Count | None = Field(None, description="Numba threads (default: all)")
 
 
 class Fluid(_Section):
-    cell_size: PositiveFloat = Field(5e-3, description="edge of the cubic fluid cells [m]")
-    density: PositiveFloat = Field(WATER_DENSITY_KG_M3, description="rho_f [kg m-3]")
-    viscosity: PositiveFloat = Field(WATER_VISCOSITY_PA_S, description="mu_f [Pa s]")
-    timestep: PositiveFloat | None = Field(None, description="fluid step [s]; = interval x DEM step")
+    cell_size: Length = Field(5e-3, description="edge of the cubic fluid cells [m]")
+    density: bounded(gt=0.0, unit="kg m-3") = Field(WATER_DENSITY_KG_M3, description="rho_f [kg m-3]")
+    viscosity: bounded(gt=0.0, unit="Pa s") = Field(WATER_VISCOSITY_PA_S, description="mu_f [Pa s]")
+    timestep: bounded(gt=0.0, unit="s") | None = Field(None, description="fluid step [s]; = interval x DEM step")
     porosity_method: Literal["exact", "polyhedron", "centroid"] = "exact"
-    headroom: NonNegativeFloat = Field(0.02, description="grain-free column above the sample [m]")
+    headroom: bounded(ge=0.0, unit="m") = Field(0.02, description="grain-free column above the sample [m]")
     mode: Literal["transient", "darcy"] = "transient"
 
 
 class Coupling(_Section):
-    interval: Annotated[int, Field(ge=1)] = Field(100, description="DEM steps per fluid step")
+    interval: Count = Field(100, description="DEM steps per fluid step")
+    drag: choice(*DRAG_LAWS) = Field("di_felice", description="registered drag law ('none': no drag)")
     porosity_rate: Literal["implicit", "exchange", "none"] = Field(
         "implicit", description="how grain motion enters the fluid's dn/dt (docs/fluid.md section 8)"
     )
-    porosity_filter_time: NonNegativeFloat | None = Field(
+    porosity_filter_time: bounded(ge=0.0, unit="s") | None = Field(
         None, description="[s] low-pass filter on the porosity the fluid sees; default 5 fluid steps, 0 = off"
     )
 
 
+# ------------------------------------------------------------------ [loading], [output]
 class ConstantGradient(_Section):
     kind: Literal["constant"]
-    value: NonNegativeFloat = Field(description="hydraulic gradient i [-]")
+    value: NonNegative = Field(description="hydraulic gradient i [-]")
 
 
 class StepGradient(_Section):
     """i = start + step * floor(t / period)."""
 
     kind: Literal["steps"]
-    start: NonNegativeFloat
-    step: float
-    period: PositiveFloat = Field(description="[s]")
+    start: NonNegative
+    step: Number
+    period: bounded(gt=0.0, unit="s") = Field(description="[s]")
 
 
 class TableGradient(_Section):
     """Piecewise-linear i(t) through (time, value) points; constant outside."""
 
     kind: Literal["table"]
-    time: list[NonNegativeFloat] = Field(min_length=1, description="[s], increasing")
-    value: list[NonNegativeFloat] = Field(min_length=1)
+    time: list[NonNegative] = Field(min_length=1, description="[s], increasing")
+    value: list[NonNegative] = Field(min_length=1)
 
     @model_validator(mode="after")
     def _table(self):
@@ -169,30 +283,32 @@ class TableGradient(_Section):
 
 
 Gradient = Annotated[Union[ConstantGradient, StepGradient, TableGradient], Field(discriminator="kind")]
+_GRADIENT_KINDS = {"constant": ConstantGradient, "steps": StepGradient, "table": TableGradient}
 
 
 class Loading(_Section):
     gradient: Gradient
-    duration: PositiveFloat = Field(description="simulated time [s]")
+    duration: bounded(gt=0.0, unit="s") = Field(description="simulated time [s]")
 
 
 class Output(_Section):
-    interval: PositiveFloat = Field(1e-3, description="time between series rows [s]")
-    snapshot_interval: PositiveFloat = Field(1e-2, description="time between 3-D snapshots [s]")
-    checkpoint_interval: PositiveFloat = Field(1e-2, description="time between checkpoints [s]")
-    measurement_radius: PositiveFloat | None = Field(
+    interval: bounded(gt=0.0, unit="s") = Field(1e-3, description="time between series rows [s]")
+    snapshot_interval: bounded(gt=0.0, unit="s") = Field(1e-2, description="time between 3-D snapshots [s]")
+    checkpoint_interval: bounded(gt=0.0, unit="s") = Field(1e-2, description="time between checkpoints [s]")
+    measurement_radius: Length | None = Field(
         None, description="radius of the 3 measurement spheres [m]; default 0.4 x diameter"
     )
 
 
+# ------------------------------------------------------------------ the scenario
 class Scenario(_Section):
     name: str = "erodem run"
-    seed: Annotated[int, Field(ge=0)] = 1
+    seed: bounded(ge=0, integer=True) = 1
     sample: Sample
     dem: Dem = Dem()
     fluid: Fluid = Fluid()
     coupling: Coupling = Coupling()
-    loading: Loading
+    loading: Loading | None = None
     output: Output = Output()
 
     @model_validator(mode="after")
@@ -212,91 +328,226 @@ class Scenario(_Section):
         """The fluid step [s] (interval x DEM step)."""
         return self.coupling.interval * self.dem.timestep
 
+    # ------------------------------------------------------------ what a command needs
+    def require(self, purpose: str, base_dir: str | Path | None = None) -> "Scenario":
+        """Check what ``purpose`` (:data:`PURPOSES`) needs beyond the schema; returns self.
+
+        - ``"assess"``: ``sample.grading``;
+        - ``"pack"``: a grain CSV in ``sample.file`` with the container, or container,
+          grading and porosity; the grains smaller than the container;
+        - ``"run"``: ``[loading]``; a packed specimen in ``sample.file``, or what
+          ``"pack"`` needs;
+        - ``"check"``: what ``"run"`` needs where the scenario has ``[loading]``, else
+          what ``"pack"`` needs.
+
+        With ``base_dir`` (the scenario's folder) ``sample.file`` must exist. Raises
+        :class:`ScenarioError` listing every problem.
+        """
+        if purpose not in PURPOSES:
+            raise ValueError(f"purpose = {purpose!r}: allowed: {', '.join(PURPOSES)}")
+        if purpose == "check":
+            purpose = "run" if self.loading is not None else "pack"
+        s = self.sample
+        problems = []
+        if purpose == "assess":
+            if s.grading is None:
+                problems.append("sample.grading: required by `erodem assess` "
+                                "(a list of { diameter = ..., mass_fraction = ... } [m])")
+        elif s.file is not None:
+            if purpose == "pack" and s.is_specimen_file:
+                problems.append(problem("sample.file", s.file, "a packed specimen: there is nothing "
+                                        "to pack (`erodem pack` settles a grain CSV or a grading)"))
+            if purpose == "run" and not s.is_specimen_file:
+                problems.append(problem("sample.file", s.file, "a grain CSV must be packed first: "
+                                        "`erodem pack` settles it and writes the specimen HDF5; load that"))
+            if not s.is_specimen_file and s.container is None:
+                problems.append("sample.container: required with a grain CSV, which carries no "
+                                "container ({ diameter, height } [m])")
+            if base_dir is not None:
+                try:
+                    s.resolved_file(base_dir)
+                except ScenarioError as err:
+                    problems.append(str(err))
+        else:
+            missing = [k for k in ("container", "grading", "porosity") if getattr(s, k) is None]
+            if missing:
+                problems.append(f"sample: to generate a specimen give {', '.join(missing)}; "
+                                f"or give 'file' to load one")
+            elif (fit := grains_fit(s.container.diameter, s.container.height, s.grading_spec())):
+                problems.append(fit)
+        if purpose == "run" and self.loading is None:
+            problems.append("loading: required by `erodem run` (gradient and duration)")
+        if problems:
+            raise ScenarioError("\n".join(f"  {p}" for p in problems) if len(problems) > 1 else problems[0])
+        return self
+
+    # ------------------------------------------------------------ writing
     def to_toml_dict(self) -> dict:
+        """The resolved scenario as a TOML document (``None`` left out)."""
         return self.model_dump(mode="json", exclude_none=True)
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML text (every default filled in)."""
+        from erodem.config.toml import dumps
+
+        return dumps(self.to_toml_dict())
+
+
+def grains_fit(diameter: float, height: float, grading: Grading, field: str = "sample.grading") -> str | None:
+    """The problem when a grain is not smaller than the container, else ``None``."""
+    limit = min(diameter, height)
+    for k, f in enumerate(grading.fractions):
+        if f.d_max >= limit:
+            key = f"{field}[{k}].diameter{'' if f.is_single else '_max'}"
+            return problem(key, f.d_max, f"a grain must be smaller than the container (diameter "
+                                         f"{diameter:g} m, height {height:g} m); allowed: < {limit:g} m")
+    return None
 
 
 # ------------------------------------------------------------------ loading
-def load_scenario(source: str | Path | dict) -> Scenario:
-    """Read and validate a scenario (a TOML path, TOML text or a dict)."""
+def load_scenario(source: str | Path | dict, purpose: str = "run") -> Scenario:
+    """Read, validate and check a scenario for ``purpose`` (see :meth:`Scenario.require`).
+
+    ``source`` is a TOML file or a dict (a parsed document). A file's folder is where
+    ``sample.file`` is looked for.
+    """
+    base_dir = None
     if isinstance(source, dict):
-        data = source
-        where = "scenario"
+        data, where = source, "scenario"
     else:
         path = Path(source)
-        where = str(path)
+        where, base_dir = str(path), path.parent
         if not path.exists():
             raise ScenarioError(f"{where}: no such file")
         try:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"{where}: not valid TOML: {err}") from None
+        except OSError as err:
+            raise ScenarioError(f"cannot read scenario {where}: {err.strerror}") from None
     try:
-        return Scenario.model_validate(data)
+        scenario = Scenario.model_validate(data)
     except ValidationError as err:
-        raise ScenarioError(_explain(err, where)) from None
+        lines = explain(err)
+        raise ScenarioError("\n".join([f"{where}: {len(lines)} problem(s)"] + [f"  {x}" for x in lines])) from None
+    try:
+        return scenario.require(purpose, base_dir)
+    except ScenarioError as err:
+        raise ScenarioError(f"{where}: {err}" if "\n" not in str(err) else f"{where}:\n{err}") from None
 
 
-def parse_scenario_text(text: str) -> Scenario:
+def parse_scenario_text(text: str, purpose: str = "run") -> Scenario:
     """Validate a scenario given as TOML text."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"scenario: not valid TOML: {err}") from None
-    return load_scenario(data)
+    return load_scenario(data, purpose)
 
 
-def _explain(err: ValidationError, where: str) -> str:
-    lines = [f"{where}: {err.error_count()} problem(s)"]
+# ------------------------------------------------------------------ messages
+def explain(err: ValidationError, prefix: str = "", model: type = None) -> list[str]:
+    """One line per problem of ``err``: ``section.key = value: rule`` (locations after
+    ``prefix``; ``model`` the validated model, for the nearest-key hints: default
+    :class:`Scenario`, or the fraction model under a ``grading[k]`` prefix)."""
+    model = model or (Fraction if prefix.rstrip("]").rsplit("[", 1)[0].endswith("grading") else Scenario)
+    lines = []
     for e in err.errors():
-        loc = _clean_loc(e["loc"])
+        loc = _join(prefix, _clean_loc(e["loc"]))
         value = e.get("input")
         if e["type"] == "extra_forbidden":
-            key = str(e["loc"][-1])
-            hint = _closest(key, e["loc"][:-1])
-            lines.append(f"  {loc} = {value!r}: unknown key{hint}")
+            lines.append(f"{loc} = {value!r}: unknown key{_hint(model, e['loc'])}")
         elif e["type"] == "missing":
-            lines.append(f"  {loc}: required key is missing")
+            lines.append(f"{loc}: required key is missing")
         else:
             msg = e["msg"].removeprefix("Value error, ")
             if not loc:
-                lines.append(f"  {msg}")
+                lines.append(msg)
             elif isinstance(value, (dict, list)):
-                lines.append(f"  {loc}: {msg}")
+                lines.append(f"{loc}: {msg}")
             else:
-                lines.append(f"  {loc} = {value!r}: {msg}")
-    return "\n".join(lines)
+                lines.append(f"{loc} = {value!r}: {msg}")
+    return lines
+
+
+def _join(prefix: str, loc: str) -> str:
+    if not prefix:
+        return loc
+    if not loc:
+        return prefix
+    return f"{prefix}{loc}" if loc.startswith("[") else f"{prefix}.{loc}"
 
 
 def _clean_loc(loc) -> str:
-    parts = []
+    parts: list[str] = []
     for p in loc:
         if isinstance(p, int):
-            parts[-1] = f"{parts[-1]}[{p}]" if parts else f"[{p}]"
-        elif p in ("constant", "steps", "table") and parts and parts[-1] == "gradient":
+            if parts:
+                parts[-1] = f"{parts[-1]}[{p}]"
+            else:
+                parts.append(f"[{p}]")
+        elif p in _GRADIENT_KINDS and parts and parts[-1] == "gradient":
             continue
         else:
             parts.append(str(p))
     return ".".join(parts)
 
 
-_SECTION_MODELS = {
-    "": Scenario, "sample": Sample, "dem": Dem, "fluid": Fluid, "coupling": Coupling,
-    "loading": Loading, "output": Output, "container": Container, "grading": GradingFraction,
-}
-
-
-def _closest(key: str, parent) -> str:
-    names = [str(p) for p in parent if not isinstance(p, int)]
-    section = names[-1] if names else ""
-    if section in ("constant", "steps", "table"):
-        model = {"constant": ConstantGradient, "steps": StepGradient, "table": TableGradient}[section]
-    else:
-        model = _SECTION_MODELS.get(section)
-    if model is None:
+def _hint(model: type, loc) -> str:
+    """'; did you mean ...' for the unknown key at ``loc`` under ``model``."""
+    key, table = str(loc[-1]), _model_at(model, loc[:-1])
+    if table is None:
         return ""
-    allowed = list(model.model_fields)
+    names = [str(p) for p in loc[:-1] if not isinstance(p, int)]
+    renamed = RENAMED_KEYS.get((names[-1] if names else "", key))
+    if renamed:
+        return f"; renamed: use {renamed!r}"
+    allowed = list(table.model_fields)
     close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
     if close:
         return f"; did you mean {close[0]!r}?"
     return f"; allowed keys: {', '.join(allowed)}"
+
+
+def _model_at(model: type, loc) -> type | None:
+    """The model class of the table at ``loc`` (table keys, list indices, union tags)."""
+    current = model
+    pending = None  # the annotation being descended
+    for p in loc:
+        if pending is not None and isinstance(pending, dict):  # a tagged union: p is its tag
+            current, pending = pending.get(p), None
+            if current is None:
+                return None
+            continue
+        if isinstance(p, int):
+            continue
+        field = current.model_fields.get(p) if current is not None else None
+        if field is None:
+            return None
+        target = _model_of(field.annotation)
+        if isinstance(target, dict):
+            pending = target
+        else:
+            current = target
+    return current if pending is None else None
+
+
+def _model_of(annotation):
+    """The model behind an annotation (through Optional, Annotated and list), or a tag ->
+    model dict for a tagged union."""
+    while True:
+        origin = typing.get_origin(annotation)
+        if origin is Annotated:
+            annotation = typing.get_args(annotation)[0]
+        elif origin is list:
+            annotation = typing.get_args(annotation)[0]
+        elif origin in (Union, types.UnionType):
+            args = [a for a in typing.get_args(annotation) if a is not type(None)]
+            if len(args) == 1:
+                annotation = args[0]
+            elif all(isinstance(a, type) and issubclass(a, BaseModel) for a in args):
+                return {typing.get_args(a.model_fields["kind"].annotation)[0]: a for a in args}
+            else:
+                return None
+        else:
+            return annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None

@@ -45,10 +45,13 @@ from numba import njit
 
 from erodem.units import DEFAULT_EFFECTIVE_MODULUS_PA, DEFAULT_STIFFNESS_RATIO
 
-#: stiffness method codes passed to kernels (registry: name -> code)
-STIFFNESS_DEFORMABILITY = 0
-STIFFNESS_SERIES = 1
-STIFFNESS_METHODS = {"deformability": STIFFNESS_DEFORMABILITY, "series": STIFFNESS_SERIES}
+#: slots of :meth:`LinearContactModel.kernel_params` (what the kernels read)
+P_MODULUS = 0  # E* [Pa]
+P_RATIO = 1  # kappa* [-]
+P_BETA_N = 2  # normal damping ratio [-]
+P_BETA_S = 3  # shear damping ratio [-]
+P_WALL_KN = 4  # wall normal spring [N m-1] (series)
+P_WALL_KS = 5  # wall shear spring [N m-1] (series)
 #: relative size of (F_s . n)^2 below which rotating the history into the new
 #: tangent plane needs no magnitude correction (it would change F_s by < 1e-16)
 ROTATION_RESCALE_EPS = 1.0e-16
@@ -67,9 +70,10 @@ class LinearContactModel:
     normal_damping, shear_damping : float
         Critical damping ratios beta_n, beta_s of the contact dashpots [-], in [0, 1).
     stiffness_method : str
-        ``"deformability"`` (default) or ``"series"``; the latter reads per-grain
-        springs ``grain_normal_stiffness``/``grain_shear_stiffness`` [N m-1] and
-        the walls' ``wall_normal_stiffness``/``wall_shear_stiffness``.
+        A registered stiffness law (:data:`STIFFNESS_LAWS`): ``"deformability"``
+        (default) or ``"series"``; the latter reads per-grain springs
+        ``grain_normal_stiffness``/``grain_shear_stiffness`` [N m-1] and the walls'
+        ``wall_normal_stiffness``/``wall_shear_stiffness``.
     """
 
     effective_modulus: float = DEFAULT_EFFECTIVE_MODULUS_PA
@@ -83,9 +87,9 @@ class LinearContactModel:
     wall_shear_stiffness: float = 0.0
 
     def __post_init__(self):
-        if self.stiffness_method not in STIFFNESS_METHODS:
+        if self.stiffness_method not in STIFFNESS_LAWS:
             raise ValueError(
-                f"stiffness_method = {self.stiffness_method!r}; allowed: {sorted(STIFFNESS_METHODS)}"
+                f"stiffness_method = {self.stiffness_method!r}; allowed: {sorted(STIFFNESS_LAWS)}"
             )
         if self.stiffness_method == "deformability":
             if not self.effective_modulus > 0.0:
@@ -106,21 +110,25 @@ class LinearContactModel:
             if not 0.0 <= value < 1.0:
                 raise ValueError(f"{name} = {value!r}; allowed range is [0, 1)")
 
+    @classmethod
+    def from_scenario(cls, dem) -> "LinearContactModel":
+        """The model of a scenario's validated ``[dem]`` section."""
+        return cls(effective_modulus=dem.effective_modulus, stiffness_ratio=dem.stiffness_ratio,
+                   normal_damping=dem.normal_damping, shear_damping=dem.shear_damping)
+
     @property
-    def method_code(self) -> int:
-        return STIFFNESS_METHODS[self.stiffness_method]
+    def stiffness_law(self) -> "StiffnessLaw":
+        """The registered stiffness law of :attr:`stiffness_method`."""
+        return STIFFNESS_LAWS[self.stiffness_method]
 
     def kernel_params(self) -> np.ndarray:
-        """Parameters packed for kernels: [method, E*, kappa*, beta_n, beta_s, kn_g, ks_g, kn_w, ks_w]."""
+        """Parameters packed for kernels (slots ``P_*``): [E*, kappa*, beta_n, beta_s, kn_w, ks_w]."""
         return np.array(
             [
-                float(self.method_code),
                 self.effective_modulus,
                 self.stiffness_ratio,
                 self.normal_damping,
                 self.shear_damping,
-                self.grain_normal_stiffness,
-                self.grain_shear_stiffness,
                 self.wall_normal_stiffness,
                 self.wall_shear_stiffness,
             ],
@@ -131,12 +139,12 @@ class LinearContactModel:
     def pair_stiffness(self, r1: float, r2: float) -> tuple[float, float]:
         """(k_n, k_s) [N m-1] of a ball-ball contact between grains with default springs."""
         kn, ks = self.grain_normal_stiffness, self.grain_shear_stiffness
-        return pair_stiffness(self.kernel_params(), r1, r2, kn, kn, ks, ks)
+        return self.stiffness_law.pair(self.kernel_params(), r1, r2, kn, kn, ks, ks)
 
     def wall_stiffness(self, r: float) -> tuple[float, float]:
         """(k_n, k_s) [N m-1] of a ball-wall contact of a grain with default springs."""
         kn, ks = self.grain_normal_stiffness, self.grain_shear_stiffness
-        return wall_stiffness(self.kernel_params(), r, kn, ks)
+        return self.stiffness_law.wall(self.kernel_params(), r, kn, ks)
 
 
 # ----------------------------------------------------------------- pointwise laws
@@ -147,30 +155,66 @@ def series(ka, kb):
 
 
 @njit(inline="always", cache=True)
-def pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
-    """Normal and shear stiffness [N m-1] of a ball-ball contact.
+def deformability_pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
+    """Deformability method, ball-ball: k_n = E* pi rmin^2 / (r1 + r2), k_s = k_n / kappa*
+    [N m-1] for radii ``r1, r2`` [m] (the per-grain springs are not read)."""
+    rmin = min(r1, r2)
+    kn = params[P_MODULUS] * math.pi * rmin * rmin / (r1 + r2)
+    return kn, kn / params[P_RATIO]
 
-    ``r1, r2`` radii [m]; ``kn*, ks*`` per-grain springs [N m-1], read only by
-    the series method.
-    """
-    if params[0] == STIFFNESS_DEFORMABILITY:
-        rmin = min(r1, r2)
-        kn = params[1] * math.pi * rmin * rmin / (r1 + r2)
-        return kn, kn / params[2]
+
+@njit(inline="always", cache=True)
+def deformability_wall_stiffness(params, r, kn1, ks1):
+    """Deformability method, ball-wall (r̄ = r, L = r): k_n = E* pi r, k_s = k_n / kappa* [N m-1]."""
+    kn = params[P_MODULUS] * math.pi * r
+    return kn, kn / params[P_RATIO]
+
+
+@njit(inline="always", cache=True)
+def series_pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
+    """Springs in series, ball-ball: the grains' own springs ``kn*, ks*`` [N m-1]."""
     return series(kn1, kn2), series(ks1, ks2)
 
 
 @njit(inline="always", cache=True)
-def wall_stiffness(params, r, kn1, ks1):
-    """Normal and shear stiffness [N m-1] of a ball-wall contact (r̄ = r, L = r).
+def series_wall_stiffness(params, r, kn1, ks1):
+    """Springs in series, ball-wall: the grain's springs with the wall's
+    ``params[P_WALL_KN], params[P_WALL_KS]`` [N m-1]."""
+    return series(kn1, params[P_WALL_KN]), series(ks1, params[P_WALL_KS])
 
-    ``kn1, ks1`` the grain's own springs [N m-1] (series method only), in series
-    with the wall springs ``params[7], params[8]``.
+
+@dataclass(frozen=True)
+class StiffnessLaw:
+    """A registered contact stiffness law.
+
+    Attributes
+    ----------
+    name : str
+        Its name (``LinearContactModel.stiffness_method``).
+    pair : numba dispatcher
+        ``pair(params, r1, r2, kn1, kn2, ks1, ks2) -> (k_n, k_s)`` [N m-1] of a ball-ball
+        contact (radii [m], per-grain springs [N m-1]).
+    wall : numba dispatcher
+        ``wall(params, r, kn1, ks1) -> (k_n, k_s)`` [N m-1] of a ball-wall contact.
     """
-    if params[0] == STIFFNESS_DEFORMABILITY:
-        kn = params[1] * math.pi * r
-        return kn, kn / params[2]
-    return series(kn1, params[7]), series(ks1, params[8])
+
+    name: str
+    pair: object
+    wall: object
+
+
+#: stiffness laws by name (the closed set of ``LinearContactModel.stiffness_method``);
+#: the engine computes pair and wall stiffnesses with the chosen law once per neighbour
+#: list, outside the time-step loop
+STIFFNESS_LAWS: dict[str, StiffnessLaw] = {
+    "deformability": StiffnessLaw("deformability", deformability_pair_stiffness,
+                                  deformability_wall_stiffness),
+    "series": StiffnessLaw("series", series_pair_stiffness, series_wall_stiffness),
+}
+
+#: contact models by name: the closed set of the scenario key ``dem.contact_model``
+#: (each has ``from_scenario(dem)``)
+CONTACT_MODELS: dict[str, type] = {"linear": LinearContactModel}
 
 
 @njit(inline="always", cache=True)

@@ -25,7 +25,8 @@ performs one exchange at the current time *t*:
 
    (pressure-gradient force plus buoyancy; ``p'`` excludes hydrostatics so buoyancy is
    counted exactly once). Until the next exchange these are frozen and the DEM kernel
-   re-evaluates the Di Felice drag every step from the grain's current velocity.
+   re-evaluates the drag (the registered law ``drag``, Di Felice by default) every step
+   from the grain's current velocity.
 
 Force balance: with the same weights, ``sum_c V_c beta_c (u_c - vbar_c) = sum_g beta_g
 (u_g - v_g)``, so the reaction the fluid receives equals the drag the grains receive for the
@@ -36,6 +37,7 @@ Units are SI throughout (m, kg, s, N, Pa).
 
 from __future__ import annotations
 
+import functools
 import math
 import time as _time
 from dataclasses import dataclass, field
@@ -43,9 +45,10 @@ from typing import TYPE_CHECKING, Callable
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
-from erodem.coupling.drag import DRAG_MODELS, di_felice_drag
+from erodem._jit import specialise
+from erodem.coupling.drag import drag_law
 from erodem.coupling.mapping import (
     METHODS,
     POROSITY_FLOOR,
@@ -92,20 +95,33 @@ EXCHANGE_COUNT_ROUNDING = 1.0e-9
 
 
 # ----------------------------------------------------------------------------- kernels
-@njit(cache=True, parallel=True)
+def drag_force(wx, wy, wz, porosity, radius, rho_f, mu_f):
+    """Placeholder of the drag law in :func:`_drag_law_beta` (bound by :func:`_beta_kernel`)."""
+    raise NotImplementedError("_drag_law_beta is a template: use _beta_kernel(drag)")
+
+
 def _drag_law_beta(slip, porosity, radius, rho_f, mu_f, out):
-    """Per-grain Di Felice drag coefficient ``|f_d| / |w|`` [kg s-1] for slip ``w`` (n, 3)."""
+    """Per-grain drag coefficient ``|f_d| / |w|`` [kg s-1] for slip ``w`` (n, 3) (template)."""
     for g in prange(slip.shape[0]):
-        _, _, _, beta = di_felice_drag(
+        _, _, _, beta = drag_force(
             slip[g, 0], slip[g, 1], slip[g, 2], porosity[g], radius[g], rho_f, mu_f
         )
         out[g] = beta
 
 
+@functools.cache
+def _beta_kernel(drag: str):
+    """:func:`_drag_law_beta` compiled with the registered drag law ``drag``."""
+    return specialise(_drag_law_beta, f"drag_law_beta__{drag}", parallel=True,
+                      drag_force=drag_law(drag).force)
+
+
 def drag_law_beta(
-    slip: np.ndarray, porosity: np.ndarray, radius: np.ndarray, density: float, viscosity: float
+    slip: np.ndarray, porosity: np.ndarray, radius: np.ndarray, density: float, viscosity: float,
+    drag: str = "di_felice",
 ) -> np.ndarray:
-    """Linearised Di Felice drag coefficient of each grain, ``beta_g = |f_d| / |u - v|``.
+    """Linearised drag coefficient of each grain, ``beta_g = |f_d| / |u - v|``, by the
+    registered drag law ``drag`` (default Di Felice).
 
     Parameters
     ----------
@@ -127,7 +143,7 @@ def drag_law_beta(
     n = np.ascontiguousarray(porosity, dtype=np.float64)
     r = np.ascontiguousarray(radius, dtype=np.float64)
     out = np.empty(w.shape[0])
-    _drag_law_beta(w, n, r, float(density), float(viscosity), out)
+    _beta_kernel(drag)(w, n, r, float(density), float(viscosity), out)
     return out
 
 
@@ -163,6 +179,17 @@ class ErosionRecord:
         self.mass = np.concatenate([self.mass, np.asarray(mass, dtype=np.float64)])
         self.radius = np.concatenate([self.radius, np.asarray(radius, dtype=np.float64)])
         self.time = np.concatenate([self.time, np.full(len(ids), float(t))])
+
+    def checkpoint_state(self) -> dict:
+        return {"ids": self.ids, "fraction": self.fraction, "mass": self.mass,
+                "radius": self.radius, "time": self.time}
+
+    def restore_state(self, saved) -> None:
+        self.ids = np.asarray(saved["ids"], dtype=np.int64)
+        self.fraction = np.asarray(saved["fraction"], dtype=np.int32)
+        self.mass = np.asarray(saved["mass"], dtype=np.float64)
+        self.radius = np.asarray(saved["radius"], dtype=np.float64)
+        self.time = np.asarray(saved["time"], dtype=np.float64)
 
     @property
     def count(self) -> int:
@@ -264,8 +291,9 @@ class CoupledModel:
         Porosity / weight method (SPEC section 3; docs/fluid.md section 3).
     porosity_floor : float
         Porosity floor [-] (clamped cells are counted in :attr:`clamp_count`).
-    drag : {"di_felice", "none"}
-        Drag law in the DEM kernel (``"none"``: pressure-gradient force and buoyancy only).
+    drag : str
+        A registered drag law (:data:`erodem.coupling.drag.DRAG_LAWS`; ``"none"``, the null
+        law: pressure-gradient force and buoyancy only).
     porosity_rate : {"implicit", "exchange", "none"}
         How the grains' motion enters the fluid's storage term dn/dt (:data:`POROSITY_RATES`).
     porosity_filter_time : float, optional
@@ -296,8 +324,7 @@ class CoupledModel:
             raise ValueError(f"porosity_rate must be one of {POROSITY_RATES}, got {porosity_rate!r}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-        if drag not in DRAG_MODELS:
-            raise ValueError(f"drag must be one of {tuple(DRAG_MODELS)}, got {drag!r}")
+        drag_law(drag)  # a registered law, or ValueError naming them
         if int(interval) < 1:
             raise ValueError(f"interval = {interval!r}; must be >= 1 DEM step")
         if solver is not None and solver.grid is not grid:
@@ -473,9 +500,7 @@ class CoupledModel:
         if missing.any():
             n_at = interpolate_to_grains(w, porosity)[missing]
             slip = eng.fluid_u[missing] - s.v[missing]
-            beta_g[missing] = drag_law_beta(slip, n_at, s.radius[missing], rho, mu)
-        if self.drag == "none":
-            beta_g[:] = 0.0
+            beta_g[missing] = drag_law_beta(slip, n_at, s.radius[missing], rho, mu, self.drag)
         beta_c, vbar_c = cell_drag_coefficient(grid, w, beta_g, s.v, volume)
         self.timers.mapping += _time.perf_counter() - t_map
 
@@ -563,6 +588,33 @@ class CoupledModel:
             self.timers.dem += _time.perf_counter() - t0
             if callback is not None:
                 callback(self)
+
+    # ------------------------------------------------------------ checkpoint protocol
+    def checkpoint_state(self) -> dict:
+        """The engine's, the fluid solver's and the exchange loop's own state (counters,
+        the filtered porosity the fluid saw, the erosion record)."""
+        own = {"n_exchanges": self.n_exchanges, "clamp_count": self.clamp_count,
+               "clamp_exchanges": self.clamp_exchanges, "eroded": self.eroded.checkpoint_state()}
+        if self._fluid_porosity is not None:
+            own["fluid_porosity"] = self._fluid_porosity
+        return {"engine": self.engine.checkpoint_state(), "fluid": self.solver.checkpoint_state(),
+                "coupling": own}
+
+    def restore_state(self, saved) -> None:
+        """Continue from :meth:`checkpoint_state` (a model built on the same scenario).
+
+        The grain-cell weights are rebuilt at the next exchange (the last exchange's
+        fields are not kept: a resumed run starts with an exchange).
+        """
+        self.engine.restore_state(saved["engine"])
+        self.solver.restore_state(saved["fluid"])
+        own = saved["coupling"]
+        self.fluid_porosity = own.get("fluid_porosity")
+        self.n_exchanges = int(own["n_exchanges"])
+        self.clamp_count = int(own["clamp_count"])
+        self.clamp_exchanges = int(own["clamp_exchanges"])
+        self.eroded.restore_state(own["eroded"])
+        self._weights = None
 
     # ------------------------------------------------------------ diagnostics
     def grains_in_domain(self) -> int:

@@ -1,4 +1,14 @@
-r"""Fluid drag on a grain: Di Felice (1994) with the Dallavalle drag coefficient.
+r"""Fluid drag on a grain: the registry of drag laws, Di Felice (1994) with the Dallavalle
+drag coefficient, and the null law.
+
+Every drag law is a pointwise ``@njit`` function of the same local quantities,
+``law(wx, wy, wz, porosity, radius, rho_f, mu_f) -> (fx, fy, fz, beta)``, registered by
+name in :data:`DRAG_LAWS` (:func:`register_drag_law`); the scenario key ``coupling.drag``
+takes one of those names. The DEM kernels are compiled with the chosen law in place
+(:func:`erodem.integrate.leapfrog.step_kernels`), so no kernel tests a flag: "no drag"
+is the law :func:`no_drag`, which returns zero.
+
+Di Felice:
 
 .. math::
     \mathbf f_d = \tfrac12 C_d \rho_f \pi r^2 n^2 |\mathbf w| \mathbf w \, n^{-\chi},
@@ -20,6 +30,7 @@ doi:10.1016/0301-9322(94)90011-6; Dallavalle J.M. (1948), Micromeritics, Pitman.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from numba import njit
 
@@ -30,11 +41,6 @@ DALLAVALLE_B = 4.8
 CHI_0 = 3.7
 CHI_1 = 0.65
 CHI_LOGRE = 1.5
-
-#: drag-model codes for kernels
-DRAG_NONE = 0
-DRAG_DI_FELICE = 1
-DRAG_MODELS = {"none": DRAG_NONE, "di_felice": DRAG_DI_FELICE}
 
 
 @njit(inline="always", cache=True)
@@ -75,3 +81,60 @@ def di_felice_drag(wx, wy, wz, porosity, radius, rho_f, mu_f):
     cd_speed = root * root  # = C_d |w|, finite as |w| -> 0
     beta = 0.5 * cd_speed * rho_f * math.pi * radius * radius * porosity ** (2.0 - chi)
     return beta * wx, beta * wy, beta * wz, beta
+
+
+@njit(inline="always", cache=True)
+def no_drag(wx, wy, wz, porosity, radius, rho_f, mu_f):
+    """The null drag law: no force, beta = 0 (pressure-gradient force and buoyancy only)."""
+    return 0.0, 0.0, 0.0, 0.0
+
+
+# ----------------------------------------------------------------------------- registry
+@dataclass(frozen=True)
+class DragLaw:
+    """A registered drag law.
+
+    Attributes
+    ----------
+    name : str
+        Its name in scenarios (``coupling.drag``).
+    force : numba dispatcher
+        ``force(wx, wy, wz, porosity, radius, rho_f, mu_f) -> (fx, fy, fz, beta)``: the
+        drag [N] on a grain of ``radius`` [m] at porosity [-] for slip w = u - v [m s-1],
+        fluid density [kg m-3] and viscosity [Pa s], and beta = |f_d| / |w| [kg s-1].
+        Compiled with ``inline="always"``.
+    description : str
+        One line, with the reference.
+    """
+
+    name: str
+    force: object
+    description: str
+
+
+#: drag laws by name; the closed set of ``coupling.drag``
+DRAG_LAWS: dict[str, DragLaw] = {}
+
+
+def register_drag_law(name: str, force, description: str) -> DragLaw:
+    """Register ``force`` (see :class:`DragLaw`) as the drag law ``name``."""
+    if not name.isidentifier():
+        raise ValueError(f"drag law name {name!r}: must be an identifier (it names compiled kernels)")
+    if name in DRAG_LAWS:
+        raise ValueError(f"a drag law named {name!r} is already registered")
+    law = DragLaw(name, force, description)
+    DRAG_LAWS[name] = law
+    return law
+
+
+def drag_law(name: str) -> DragLaw:
+    """The registered law ``name``; ``ValueError`` naming the allowed ones otherwise."""
+    try:
+        return DRAG_LAWS[name]
+    except KeyError:
+        raise ValueError(f"drag = {name!r}: allowed drag laws are {', '.join(map(repr, DRAG_LAWS))}") from None
+
+
+register_drag_law("di_felice", di_felice_drag,
+                  "Di Felice (1994) with the Dallavalle C_d, doi:10.1016/0301-9322(94)90011-6")
+register_drag_law("none", no_drag, "no drag (pressure-gradient force and buoyancy only)")

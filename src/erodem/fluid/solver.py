@@ -50,8 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from scipy.linalg import lapack
-from threadpoolctl import ThreadpoolController
 
+from erodem.clock import Clock
 from erodem.fluid.grid import FluidGrid
 from erodem.units import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3, WATER_VISCOSITY_PA_S
 
@@ -417,6 +417,14 @@ def _correct(
     return q_in, q_out
 
 
+def _blas_controllers():
+    """The BLAS libraries' thread controllers (threadpoolctl, imported here: importing it
+    sets ``KMP_DUPLICATE_LIB_OK`` in the environment, which importing erodem must not)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController().select(user_api="blas").lib_controllers
+
+
 # ----------------------------------------------------------------------------- solver
 class PorousFlowSolver:
     """Coarse-grid porous-flow solver (transient volume-averaged N-S, or its Darcy limit).
@@ -487,16 +495,12 @@ class PorousFlowSolver:
         self._has_pressure = False
         self._zeros_cell = np.zeros(grid.n_cells)
         self._zeros_vec = np.zeros((grid.n_cells, 3))
-        self._time = 0.0
+        self.clock = Clock()
         self._dpbsv = lapack.dpbsv
         self._blas_threads = blas_threads
         # The BLAS libraries are looked up once; setting their thread count directly around
         # each solve costs ~8 us (threadpool_limits() re-scans the libraries: 1-2 ms a call).
-        self._blas_libs = (
-            ThreadpoolController().select(user_api="blas").lib_controllers
-            if blas_threads is not None
-            else []
-        )
+        self._blas_libs = _blas_controllers() if blas_threads is not None else []
 
     # ------------------------------------------------------------------ state
     @property
@@ -511,8 +515,8 @@ class PorousFlowSolver:
 
     @property
     def time(self) -> float:
-        """Accumulated simulated time [s]."""
-        return self._time
+        """Simulated time [s]: the steps taken x their step (:class:`~erodem.clock.Clock`)."""
+        return self.clock.time
 
     def set_porosity(self, porosity: np.ndarray) -> None:
         """Set the current porosity field (nx, ny, nz) [-] without taking a step."""
@@ -538,6 +542,23 @@ class PorousFlowSolver:
         if u.shape != self._u_face.shape:
             raise ValueError(f"face velocity must have shape {self._u_face.shape}, got {u.shape}")
         self._u_face = u.copy()
+
+    # ------------------------------------------------------------ checkpoint protocol
+    def checkpoint_state(self) -> dict:
+        """Face velocities, porosity, the last pressure (absent before the first step) and
+        the clock."""
+        out = {"face_velocity": self.face_velocity, "porosity": self.porosity,
+               "clock": self.clock.checkpoint_state()}
+        if self._has_pressure:
+            out["pressure"] = self.pressure
+        return out
+
+    def restore_state(self, saved) -> None:
+        """Continue from :meth:`checkpoint_state` (same grid)."""
+        self.set_face_velocity(saved["face_velocity"])
+        self.set_porosity(saved["porosity"])
+        self.set_pressure(saved.get("pressure"))
+        self.clock.restore_state(saved["clock"])
 
     def face_fluxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Volume flux through each face [m3 s-1], positive along +x, +y, +z.
@@ -650,7 +671,8 @@ class PorousFlowSolver:
         self._has_pressure = True
         if n_new is not self._porosity:
             self._porosity = n_new.copy()
-        self._time += dt
+        self.clock.dt = dt
+        self.clock.advance(1)
         return FlowFields(
             pressure=pressure.reshape(shape),
             velocity=velocity.reshape(shape + (3,)),

@@ -23,23 +23,31 @@ is reduced by alpha |F_k| sign(v_k).
 The loop stops early and reports through ``status`` when a grain moved more than
 half the skin since the list was built (rebuild needed) or when the state blows
 up (runaway overlap, non-finite values, a grain through a wall).
+
+Registered laws enter without flags: the drag law (:data:`erodem.coupling.drag.DRAG_LAWS`)
+is compiled into the grain pass by :func:`step_kernels`, and the stiffness law
+(:data:`erodem.contact.linear.STIFFNESS_LAWS`) into :func:`stiffness_kernel`, which
+computes every pair's and every grain's wall stiffness once per neighbour list; the
+step reads those arrays.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numba import njit, prange
 
-from erodem._jit import serial_twin
+from erodem._jit import serial_twin, specialise
 from erodem.contact.linear import (
+    P_BETA_N,
+    P_BETA_S,
+    STIFFNESS_LAWS,
     dashpot_coefficient,
     linear_contact_force,
-    pair_stiffness,
-    wall_stiffness,
 )
-from erodem.coupling.drag import DRAG_DI_FELICE, di_felice_drag
+from erodem.coupling.drag import drag_law as _registered_drag_law
 from erodem.domain.walls import cylinder_contact_geometry, plane_contact_geometry
 
 # status slots
@@ -64,16 +72,18 @@ def _sign(a):
 
 
 @njit(inline="always", cache=True)
-def _wall_contact(i, overlap, nx, ny, nz, x_unused, v, omega, radius, mass, kn_grain, ks_grain,
+def _wall_contact(i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
                   params, mu, dt, shear, w):
-    """Linear law against a fixed wall; updates shear[w, i]. Returns force, moment, fn."""
-    kn, ks = wall_stiffness(params, radius[i], kn_grain[i], ks_grain[i])
+    """Linear law against a fixed wall (grain stiffness ``wkn[i], wks[i]`` [N m-1]);
+    updates shear[w, i]. Returns force, moment, fn."""
+    kn = wkn[i]
+    ks = wks[i]
     arm = radius[i] - 0.5 * overlap
     vrx = v[i, 0] + arm * (omega[i, 1] * nz - omega[i, 2] * ny)
     vry = v[i, 1] + arm * (omega[i, 2] * nx - omega[i, 0] * nz)
     vrz = v[i, 2] + arm * (omega[i, 0] * ny - omega[i, 1] * nx)
-    cn = dashpot_coefficient(params[3], mass[i], kn)
-    cs = dashpot_coefficient(params[4], mass[i], ks)
+    cn = dashpot_coefficient(params[P_BETA_N], mass[i], kn)
+    cs = dashpot_coefficient(params[P_BETA_S], mass[i], ks)
     fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
         nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt,
         shear[w, i, 0], shear[w, i, 1], shear[w, i, 2],
@@ -89,14 +99,14 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
                 chunk_rows, shear, phalf, pfn, params, max_overlap_ratio, buf_f, buf_t, status):
     """Pass 1: linear contact law on every listed pair.
 
-    ``pkn, pks`` are the pairs' stiffnesses [N m-1] (see :func:`list_stiffness`).
+    ``pkn, pks`` are the pairs' stiffnesses [N m-1] (see :func:`stiffness_kernel`).
     Chunk ``c`` handles the rows ``chunk_rows[c]:chunk_rows[c+1]`` and adds the
     pair forces and moments of both members into its own buffers
     ``buf_f[c], buf_t[c]`` (float64[n, 3]), which pass 2 reduces and clears: no
     two threads ever write the same memory.
     """
     nchunks = chunk_rows.shape[0] - 1
-    damped = params[3] > 0.0 or params[4] > 0.0
+    damped = params[P_BETA_N] > 0.0 or params[P_BETA_S] > 0.0
     for c in prange(nchunks):
         bf = buf_f[c]
         bt = buf_t[c]
@@ -161,8 +171,8 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
                 cs = 0.0
                 if damped:
                     meff = mi * mass[j] / (mi + mass[j])
-                    cn = dashpot_coefficient(params[3], meff, kn)
-                    cs = dashpot_coefficient(params[4], meff, ks)
+                    cn = dashpot_coefficient(params[P_BETA_N], meff, kn)
+                    cs = dashpot_coefficient(params[P_BETA_S], meff, ks)
                 mu = min(mui, friction[j])
                 fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
                     nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt,
@@ -193,15 +203,24 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
             bt[i, 2] += tzi
 
 
-@njit(parallel=True, cache=True)
+def drag_law(wx, wy, wz, porosity, radius, rho_f, mu_f):
+    """Placeholder of the drag law in :func:`grain_update`: :func:`step_kernels` binds a
+    registered law (:data:`erodem.coupling.drag.DRAG_LAWS`) in its place."""
+    raise NotImplementedError("grain_update is a template: use step_kernels(drag)")
+
+
 def grain_update(
-    dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, kn_grain, ks_grain,
+    dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn, wks,
     force, torque, buf_f, buf_t, x_build, half_skin2, params, local_damping,
     plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
     cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-    f_ext, drag_model, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
+    f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
 ):
-    """Pass 2: resultant force and moment per grain, local damping, leapfrog update."""
+    """Pass 2: resultant force and moment per grain, local damping, leapfrog update.
+
+    A template: :func:`step_kernels` compiles it with a registered ``drag_law`` in place.
+    ``wkn, wks`` are the grains' wall stiffnesses [N m-1] (:func:`stiffness_kernel`).
+    """
     n = x.shape[0]
     nplanes = plane_point.shape[0]
     ncyl = cyl_center.shape[0]
@@ -216,18 +235,17 @@ def grain_update(
         tx = 0.0
         ty = 0.0
         tz = 0.0
-        if drag_model == DRAG_DI_FELICE:
-            gx, gy, gz, beta = di_felice_drag(
-                fluid_u[i, 0] - v[i, 0], fluid_u[i, 1] - v[i, 1], fluid_u[i, 2] - v[i, 2],
-                fluid_n[i], ri, rho_f, mu_f,
-            )
-            drag_out[i, 0] = gx
-            drag_out[i, 1] = gy
-            drag_out[i, 2] = gz
-            beta_out[i] = beta
-            fx += gx
-            fy += gy
-            fz += gz
+        gx, gy, gz, beta = drag_law(
+            fluid_u[i, 0] - v[i, 0], fluid_u[i, 1] - v[i, 1], fluid_u[i, 2] - v[i, 2],
+            fluid_n[i], ri, rho_f, mu_f,
+        )
+        drag_out[i, 0] = gx
+        drag_out[i, 1] = gy
+        drag_out[i, 2] = gz
+        beta_out[i] = beta
+        fx += gx
+        fy += gy
+        fz += gz
         for c in range(nchunks):
             fx += buf_f[c, i, 0]
             fy += buf_f[c, i, 1]
@@ -260,7 +278,7 @@ def grain_update(
                 status[STATUS_WALL] = w
             mu = min(friction[i], plane_friction[w])
             gx, gy, gz, hx, hy, hz, fn = _wall_contact(
-                i, overlap, nx, ny, nz, x, v, omega, radius, mass, kn_grain, ks_grain,
+                i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
                 params, mu, dt, plane_shear, w,
             )
             plane_fn[w, i] = fn
@@ -288,7 +306,7 @@ def grain_update(
                 status[STATUS_WALL] = nplanes + w
             mu = min(friction[i], cyl_friction[w])
             gx, gy, gz, hx, hy, hz, fn = _wall_contact(
-                i, overlap, nx, ny, nz, x, v, omega, radius, mass, kn_grain, ks_grain,
+                i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
                 params, mu, dt, cyl_shear, w,
             )
             cyl_fn[w, i] = fn
@@ -342,26 +360,30 @@ def grain_update(
             status[STATUS_INDEX] = i
 
 
-#: serial twins of the two passes, for small systems where a parallel launch per
-#: step costs more than the work (and for oversubscribed machines)
+#: serial twin of the pair pass, for small systems where a parallel launch per step
+#: costs more than the work (and for oversubscribed machines)
 pair_forces_serial = serial_twin(pair_forces, "pair_forces_serial")
-grain_update_serial = serial_twin(grain_update, "grain_update_serial")
 
 
-@njit(cache=True)
+def grain_update_serial(*args):
+    """Placeholder of the serial grain pass in :func:`advance` (bound by :func:`step_kernels`)."""
+    raise NotImplementedError("advance is a template: use step_kernels(drag)")
+
+
 def advance(
     parallel, nsteps, dt, gravity,
-    x, v, omega, radius, mass, inertia, friction, fixed, kn_grain, ks_grain, force, torque,
+    x, v, omega, radius, mass, inertia, friction, fixed, wkn, wks, force, torque,
     row_ptr, col, pkn, pks, chunk_rows, shear, phalf, pfn, buf_f, buf_t, x_build, half_skin,
     params, local_damping, max_overlap_ratio,
     plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
     cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-    f_ext, drag_model, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out,
+    f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out,
     status,
 ):
     """Advance up to ``nsteps`` steps of ``dt`` [s]; returns the number done.
 
-    ``parallel`` selects the threaded passes (one chunk per thread) or their
+    A template: :func:`step_kernels` compiles it, per drag law, calling that law's
+    grain pass. ``parallel`` selects the threaded passes (one chunk per thread) or their
     serial twins (one chunk).
 
     All arrays are the engine's (see :class:`erodem.engine.DEMEngine`); they are
@@ -374,37 +396,73 @@ def advance(
                         col, pkn, pks, chunk_rows, shear, phalf, pfn, params, max_overlap_ratio, buf_f,
                         buf_t, status)
             grain_update(
-                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, kn_grain,
-                ks_grain, force, torque, buf_f, buf_t, x_build, half_skin2, params,
+                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn,
+                wks, force, torque, buf_f, buf_t, x_build, half_skin2, params,
                 local_damping,
                 plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
                 cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-                f_ext, drag_model, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
+                f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
             )
         else:
             pair_forces_serial(dt, x, v, omega, radius, mass, friction,
                                row_ptr, col, pkn, pks, chunk_rows, shear, phalf, pfn, params,
                                max_overlap_ratio, buf_f, buf_t, status)
             grain_update_serial(
-                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, kn_grain,
-                ks_grain, force, torque, buf_f, buf_t, x_build, half_skin2, params,
+                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn,
+                wks, force, torque, buf_f, buf_t, x_build, half_skin2, params,
                 local_damping,
                 plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
                 cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-                f_ext, drag_model, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
+                f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
             )
         if status[STATUS_BLOWUP] != BLOWUP_NONE or status[STATUS_REBUILD] != 0:
             return step + 1
     return nsteps
 
 
-@njit(parallel=True, cache=True)
-def list_stiffness(params, radius, kn_grain, ks_grain, first, col):
-    """Normal and shear stiffness [N m-1] of every listed pair (radii never change,
-    so this is done once per list build instead of once per contact and step)."""
+@functools.cache
+def step_kernels(drag: str):
+    """The compiled ``advance`` of the registered drag law ``drag`` (compiled on first use
+    and cached on disk under ``advance__<drag>``, its grain passes under
+    ``grain_update__<drag>[__serial]``)."""
+    law = _registered_drag_law(drag).force
+    parallel_pass = specialise(grain_update, f"grain_update__{drag}", parallel=True, drag_law=law)
+    serial_pass = specialise(grain_update, f"grain_update__{drag}__serial", parallel=False,
+                             drag_law=law)
+    return specialise(advance, f"advance__{drag}", parallel=False, grain_update=parallel_pass,
+                      grain_update_serial=serial_pass)
+
+
+def pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
+    """Placeholder of the pair stiffness law (bound by :func:`stiffness_kernel`)."""
+    raise NotImplementedError("contact_stiffness is a template: use stiffness_kernel(law)")
+
+
+def wall_stiffness(params, r, kn1, ks1):
+    """Placeholder of the wall stiffness law (bound by :func:`stiffness_kernel`)."""
+    raise NotImplementedError("contact_stiffness is a template: use stiffness_kernel(law)")
+
+
+def contact_stiffness(params, radius, kn_grain, ks_grain, first, col):
+    """Normal and shear stiffness [N m-1] of every listed pair, and of every grain against
+    a wall (radii never change between rebuilds, so this is done once per list build
+    instead of once per contact and step).
+
+    A template: :func:`stiffness_kernel` compiles it with a registered stiffness law.
+
+    Returns
+    -------
+    pkn, pks : float64[P]
+        Pair stiffnesses of the listed pairs ``first[p], col[p]``.
+    wkn, wks : float64[n]
+        Ball-wall stiffnesses of the grains.
+    """
     npairs = col.shape[0]
+    n = radius.shape[0]
     pkn = np.empty(npairs)
     pks = np.empty(npairs)
+    wkn = np.empty(n)
+    wks = np.empty(n)
     for p in prange(npairs):
         i = first[p]
         j = col[p]
@@ -412,43 +470,41 @@ def list_stiffness(params, radius, kn_grain, ks_grain, first, col):
                                 ks_grain[i], ks_grain[j])
         pkn[p] = kn
         pks[p] = ks
-    return pkn, pks
+    for i in prange(n):
+        kn, ks = wall_stiffness(params, radius[i], kn_grain[i], ks_grain[i])
+        wkn[i] = kn
+        wks[i] = ks
+    return pkn, pks, wkn, wks
 
 
-list_stiffness_serial = serial_twin(list_stiffness, "list_stiffness_serial")
+@functools.cache
+def stiffness_kernel(law: str, parallel: bool):
+    """The compiled :func:`contact_stiffness` of the registered stiffness law ``law``."""
+    entry = STIFFNESS_LAWS[law]
+    suffix = "" if parallel else "__serial"
+    return specialise(contact_stiffness, f"contact_stiffness__{law}{suffix}", parallel=parallel,
+                      pair_stiffness=entry.pair, wall_stiffness=entry.wall)
 
 
 @njit(cache=True)
-def wall_stiffness_array(params, radius, kn_grain, ks_grain):
-    """Ball-wall (k_n, k_s) [N m-1] of each grain, as arrays."""
-    kn = np.empty(radius.shape[0])
-    ks = np.empty(radius.shape[0])
-    for i in range(radius.shape[0]):
-        kn[i], ks[i] = wall_stiffness(params, radius[i], kn_grain[i], ks_grain[i])
-    return kn, ks
-
-
-@njit(cache=True)
-def contact_stiffness_sums(radius, kn_grain, ks_grain, first, col, phalf, params, plane_fn,
-                           cyl_fn):
+def contact_stiffness_sums(first, col, phalf, pkn, pks, wkn, wks, plane_fn, cyl_fn):
     """Per grain: sums of k_n and k_s over its active contacts (pairs and walls) [N m-1].
 
-    ``first[p], col[p]`` are the members of pair p. Used by the critical
-    time-step check.
+    ``first[p], col[p]`` are the members of pair p, ``pkn, pks`` its stiffnesses and
+    ``wkn, wks`` the grains' wall stiffnesses (:func:`contact_stiffness`). Used by the
+    critical time-step check.
     """
-    n = radius.shape[0]
+    n = wkn.shape[0]
     kn_sum = np.zeros(n)
     ks_sum = np.zeros(n)
     for p in range(col.shape[0]):
         if phalf[p] > 0.0:
             i = first[p]
             j = col[p]
-            kn, ks = pair_stiffness(params, radius[i], radius[j], kn_grain[i], kn_grain[j],
-                                    ks_grain[i], ks_grain[j])
-            kn_sum[i] += kn
-            kn_sum[j] += kn
-            ks_sum[i] += ks
-            ks_sum[j] += ks
+            kn_sum[i] += pkn[p]
+            kn_sum[j] += pkn[p]
+            ks_sum[i] += pks[p]
+            ks_sum[j] += pks[p]
     for i in range(n):
         nw = 0
         for w in range(plane_fn.shape[0]):
@@ -458,7 +514,6 @@ def contact_stiffness_sums(radius, kn_grain, ks_grain, first, col, phalf, params
             if cyl_fn[w, i] > 0.0:
                 nw += 1
         if nw > 0:
-            kn, ks = wall_stiffness(params, radius[i], kn_grain[i], ks_grain[i])
-            kn_sum[i] += nw * kn
-            ks_sum[i] += nw * ks
+            kn_sum[i] += nw * wkn[i]
+            ks_sum[i] += nw * wks[i]
     return kn_sum, ks_sum

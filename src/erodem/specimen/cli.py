@@ -1,11 +1,11 @@
 """``erodem pack SCENARIO.toml [-o specimen.h5] [--force] [--threads N]``.
 
-Reads the scenario's ``seed``, ``name``, ``[sample]`` (with optional
-``[sample.packing]``) and the ``[dem]`` keys ``timestep``, ``effective_modulus``,
-``stiffness_ratio``, ``friction``, ``wall_friction`` (other keys and sections are
-left to the run), packs the specimen, prints the report and writes the HDF5 sample
-file. Thin layer over :func:`erodem.specimen.generate`; numpy, numba and h5py are
-imported in :func:`run`.
+Reads the scenario with the one schema (:func:`erodem.config.scenario.load_scenario`,
+every table checked as ``erodem check`` does), packs the specimen of its ``seed``,
+``name``, ``[sample]`` (with ``[sample.packing]``) and the ``[dem]`` step, stiffness
+and friction, prints the report and writes the HDF5 sample file. Thin layer over
+:func:`erodem.specimen.specimen_request` and :func:`erodem.specimen.generate`; numpy,
+numba and h5py are imported in :func:`run`.
 """
 
 from __future__ import annotations
@@ -39,19 +39,24 @@ def run(args) -> int:
     from pathlib import Path
 
     try:
-        spec, dem, grains = load_scenario(Path(args.scenario))
-        from erodem.specimen.pack import check_resources, estimate, generate
+        from erodem.config.scenario import load_scenario as load
+        from erodem.specimen.pack import check_resources, generate
+        from erodem.specimen.request import specimen_request
 
-        est = estimate(spec, threads=args.threads)
+        path = Path(args.scenario)
+        scenario = load(path, purpose="pack")
+        threads = args.threads or scenario.dem.threads
+        request = specimen_request(scenario, path.parent, threads=threads, force=True)
+        spec, est = request.spec, request.estimate
         print(f"erodem pack: {spec.name or args.scenario}: {est.message()}", file=sys.stderr)
         if args.estimate:
             return 0
         check_resources(est, args.force)
-        out = Path(args.output) if args.output else Path(f"{Path(args.scenario).stem}.specimen.h5")
+        out = Path(args.output) if args.output else Path(f"{path.stem}.specimen.h5")
         bar = None if args.no_progress else _ProgressBar()
         try:
-            specimen = generate(spec, dem=dem, progress=bar, force=args.force, grains=grains,
-                                threads=args.threads)
+            specimen = generate(spec, dem=request.dem, progress=bar, force=args.force,
+                                grains=request.grains, threads=threads)
         finally:
             if bar is not None:
                 bar.close()
@@ -73,25 +78,16 @@ def run(args) -> int:
 
 
 def load_scenario(path):
-    """(SampleSpec, DemSettings, grains or None) of a scenario TOML."""
-    from erodem.config.toml import read_toml
-    from erodem.specimen.grading import SpecimenError
-    from erodem.specimen.spec import DemSettings, SampleSpec
+    """(SampleSpec, DemSettings, grains or None) of a scenario TOML, read with the one
+    schema for packing (the request is not checked against this machine here)."""
+    from pathlib import Path
 
-    doc = read_toml(path, SpecimenError)
-    grains = None
-    sample = doc.get("sample", {})
-    if isinstance(sample, dict) and "grains" in sample:
-        from erodem.specimen.io import read_grain_csv
+    from erodem.config.scenario import load_scenario as load
+    from erodem.specimen.request import specimen_request
 
-        grains = read_grain_csv((path.parent / str(sample["grains"])).resolve())
-    spec = SampleSpec.from_scenario(doc, source=str(path), grains=grains)
-    dem_table = doc.get("dem", {})
-    if not isinstance(dem_table, dict):
-        raise SpecimenError(f"{path}: [dem] must be a table")
-    dem = DemSettings.from_dict(dem_table)
-    dem.validate()
-    return spec, dem, grains
+    path = Path(path)
+    request = specimen_request(load(path, purpose="pack"), path.parent, force=True)
+    return request.spec, request.dem, request.grains
 
 
 class _ProgressBar:

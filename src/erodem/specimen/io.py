@@ -4,14 +4,11 @@
 
     /                 attrs: format = "erodem-specimen", format_version, erodem_version,
                              name, seed, spec_json, dem_json, report_json
-    /grains/x         float64[n, 3]  centre positions [m]
-    /grains/v         float64[n, 3]  velocities [m s-1] (leapfrog half step)
-    /grains/omega     float64[n, 3]  angular velocities [rad s-1]
-    /grains/radius    float64[n]     radii [m]
-    /grains/density   float64[n]     [kg m-3]
-    /grains/friction  float64[n]     friction coefficients [-]
-    /grains/fraction  int32[n]       grading fraction index
-    /grains/ids       int64[n]       persistent grain ids
+    /grains/<field>   every per-grain field of ParticleState (x, v, omega, radius,
+                      density, friction, fraction, fixed, ids, force, torque, x_ref),
+                      with attrs description and unit; a file without some of them
+                      (older versions wrote x, v, omega, radius, density, friction,
+                      fraction, ids) loads them with their fill values
     /container        attrs: diameter_m, height_m (container), lid_height_m, lid_active,
                              friction_bottom, friction_cylinder, friction_lid
     /grading          datasets diameter_min_m, diameter_max_m, mass_fraction,
@@ -53,16 +50,8 @@ CSV_FRACTION_COLUMN = "fraction"
 #: significant digits written to the CSV (exact float64 round trip)
 CSV_DIGITS = 17
 
-_GRAIN_FIELDS = {
-    "x": "centre positions [m]",
-    "v": "velocities [m s-1] (leapfrog half step)",
-    "omega": "angular velocities [rad s-1]",
-    "radius": "radii [m]",
-    "density": "grain density [kg m-3]",
-    "friction": "friction coefficient [-]",
-    "fraction": "grading fraction index",
-    "ids": "persistent grain id",
-}
+#: per-grain fields a sample file must hold (the others take their fill values)
+REQUIRED_GRAIN_FIELDS = ("x", "radius", "density")
 
 
 # ------------------------------------------------------------------ HDF5
@@ -83,9 +72,10 @@ def save_specimen(specimen: Specimen, path: str | Path) -> Path:
         f.attrs["dem_json"] = json.dumps(_dem_dict(specimen.dem))
         f.attrs["report_json"] = json.dumps(specimen.report.to_dict())
         g = f.create_group("grains")
-        for name, desc in _GRAIN_FIELDS.items():
+        for name, spec in s.grain_fields():
             d = g.create_dataset(name, data=getattr(s, name))
-            d.attrs["description"] = desc
+            d.attrs["description"] = spec.doc
+            d.attrs["unit"] = spec.unit
         c = f.create_group("container")
         w = specimen.walls
         c.attrs["diameter_m"] = specimen.spec.container_diameter
@@ -96,8 +86,8 @@ def save_specimen(specimen: Specimen, path: str | Path) -> Path:
             c.attrs[f"friction_{name}"] = float(w[name].friction)
         gr = f.create_group("grading")
         fr = specimen.spec.grading.fractions
-        gr.create_dataset("diameter_min_m", data=np.array([x.diameter_min for x in fr]))
-        gr.create_dataset("diameter_max_m", data=np.array([x.diameter_max for x in fr]))
+        gr.create_dataset("diameter_min_m", data=np.array([x.d_min for x in fr]))
+        gr.create_dataset("diameter_max_m", data=np.array([x.d_max for x in fr]))
         gr.create_dataset("mass_fraction", data=np.array([x.mass_fraction for x in fr]))
         gr.create_dataset("distribution", data=[x.distribution for x in fr])
         gr.create_dataset("name", data=specimen.spec.grading.names)
@@ -140,7 +130,10 @@ def load_specimen(path: str | Path) -> Specimen:
         dem = DemSettings(**json.loads(f.attrs["dem_json"]))
         report = PackingReport.from_dict(json.loads(f.attrs["report_json"]))
         g = f["grains"]
-        arrays = {name: g[name][()] for name in _GRAIN_FIELDS}
+        missing = [name for name in REQUIRED_GRAIN_FIELDS if name not in g]
+        if missing:
+            raise SpecimenError(f"{path}: /grains lacks {missing}")
+        arrays = {name: g[name][()] for name, _ in ParticleState.grain_fields() if name in g}
         c = f["container"]
         walls = WallSet.container(float(c.attrs["diameter_m"]), float(c.attrs["lid_height_m"]))
         for name in ("bottom", "cylinder", "lid"):
@@ -154,12 +147,9 @@ def load_specimen(path: str | Path) -> Specimen:
                 cg["pair_first"][()], cg["pair_second"][()], cg["pair_shear"][()],
                 {name: cg["walls"][name][()] for name in cg["walls"]},
             )
-    state = ParticleState.from_arrays(
-        arrays["x"], arrays["radius"], arrays["density"], v=arrays["v"], omega=arrays["omega"],
-        friction=arrays["friction"], fraction=arrays["fraction"],
-    )
-    state.ids[:] = arrays["ids"]
-    state.next_id = int(arrays["ids"].max()) + 1 if state.n else 0
+    state = ParticleState.from_arrays(arrays.pop("x"), arrays.pop("radius"), arrays.pop("density"),
+                                      **arrays)
+    state.next_id = int(state.ids.max()) + 1 if state.n else 0
     return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem, contacts=contacts)
 
 

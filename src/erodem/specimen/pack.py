@@ -46,6 +46,7 @@ from erodem.specimen.grading import SpecimenError
 from erodem.specimen.placement import fines_pass_skeleton, place, place_among, size_groups
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
+from erodem.threads import numba_threads
 from erodem.units import GRAVITY_M_S2
 
 # ------------------------------------------------------------------ estimates
@@ -158,8 +159,8 @@ def check_resources(est: Estimate, force: bool = False) -> None:
     """Refuse (``SpecimenError``) a request beyond this machine's memory unless ``force``."""
     if not est.fits and not force:
         raise SpecimenError(
-            f"specimen too large for this machine: {est.message()}. Use a smaller container or "
-            f"coarser grading, or pass force=True (--force) to try anyway"
+            f"sample: specimen too large for this machine: {est.message()}. Use a smaller "
+            f"container or coarser grading, or pass force=True (`erodem pack --force`) to try anyway"
         )
 
 
@@ -345,7 +346,8 @@ def generate(
         Bring your own grains (e.g. :func:`read_grain_csv`): no placement or
         growth, only settling.
     threads : int, optional
-        Numba threads (default: all).
+        Numba threads while packing (default: the caller's count); the caller's count
+        is restored afterwards.
 
     Returns
     -------
@@ -354,8 +356,11 @@ def generate(
     dem = dem or DemSettings()
     spec.validate()
     dem.validate()
-    if threads is not None:
-        numba.set_num_threads(int(threads))
+    with numba_threads(threads):
+        return _generate(spec, dem, progress, force, grains)
+
+
+def _generate(spec, dem, progress, force, grains) -> Specimen:
     check_resources(estimate(spec), force)
     pk = spec.packing
     t0 = time.perf_counter()
@@ -682,7 +687,7 @@ def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> No
         before = float(np.sum(state.radius**3))
         radius = state.radius.copy()
         radius[growing] = r_final[growing] * current
-        _set_radius(engine, radius)
+        engine.set_radii(radius)
         growth = float(np.sum(state.radius**3)) / before  # solid volume ratio
         done = 0
         while done < pk.stage_steps:
@@ -695,13 +700,6 @@ def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> No
             if pk.lid_servo:  # jammed: the container grows with the solid volume
                 _scale_lid(engine, growth)
         runner.report("growth", current)
-
-
-def _set_radius(engine: DEMEngine, radius: np.ndarray) -> None:
-    """Change the radii [m] between runs (the list and the masses are rebuilt)."""
-    engine.state.radius[:] = radius
-    engine._derived_dirty = True
-    engine.rebuild()
 
 
 def _place_for_deposition(radius, R, H, rng):

@@ -1,0 +1,122 @@
+"""Scenario -> specimen -> coupled model: what a run is made of, before it runs.
+
+:func:`obtain_specimen` finds the run's specimen (a ready one, the run folder's cached
+``specimen.h5``, a sample file, or a fresh packing of the scenario's ``[sample]``);
+:func:`build_model` puts the DEM engine, the fluid grid and solver and the coupled model
+together from a validated :class:`~erodem.config.scenario.Scenario`.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from erodem.config.scenario import Scenario, ScenarioError
+from erodem.simulation.errors import RunError
+
+log = logging.getLogger("erodem")
+
+
+@dataclass(frozen=True)
+class RunGeometry:
+    """Where the sample stands (all in m): the container's axis and radius, its bottom,
+    the sample height."""
+
+    center: tuple[float, float]
+    container_radius: float
+    z_bottom: float
+    sample_height: float
+
+
+def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=None):
+    """The run's specimen (``state``, ``walls``, ``report.sample_height``).
+
+    In order: a copy of ``given``; the run folder's ``specimen.h5`` (a resumed or repeated
+    run); the scenario's ``sample.file``; a packing of ``[sample]`` (written to the run
+    folder so that a resumed run starts from the same grains).
+    """
+    if given is not None:
+        return copy.deepcopy(given)
+    from erodem.specimen import generate, specimen_request
+    from erodem.specimen.io import load_specimen, save_specimen
+
+    cached = run_dir / "specimen.h5"
+    if cached.exists():
+        return load_specimen(cached)
+    if scenario.sample.file is not None:
+        path = scenario.sample.resolved_file(base_dir)
+        if path.suffix.lower() not in (".h5", ".hdf5"):
+            raise ScenarioError(
+                f"sample.file = {str(path)!r}: a grain CSV must be packed first: `erodem pack` "
+                "settles the grains and writes the specimen HDF5; then load that"
+            )
+        specimen = load_specimen(path)
+    else:
+        from erodem.engine import BlowUpError, TimestepError
+
+        request = specimen_request(scenario, base_dir)
+        log.info("packing the specimen (%d grains expected)", request.estimate.grains)
+        try:
+            specimen = generate(request.spec, dem=request.dem, threads=scenario.dem.threads)
+        except (BlowUpError, TimestepError) as err:
+            raise RunError(f"packing the specimen failed: {err}") from None
+        log.info("%s", specimen.report.table())
+    save_specimen(specimen, cached)
+    return specimen
+
+
+def build_model(scenario: Scenario, specimen):
+    """The coupled model of ``scenario`` on ``specimen``; returns (model, geometry).
+
+    The lid is taken off, the scenario's friction set on grains and walls, the
+    specimen's contact histories applied, and the fluid grid laid over the sample.
+    """
+    from erodem.contact.linear import CONTACT_MODELS
+    from erodem.coupling.cfddem import CoupledModel
+    from erodem.engine import DEMEngine
+    from erodem.fluid.grid import FluidGrid
+    from erodem.fluid.solver import PorousFlowSolver
+    from erodem.schedules import GradientSchedule
+
+    sc = scenario
+    state, walls = specimen.state, specimen.walls
+    if "lid" in walls.names:
+        walls.remove("lid")
+    for w in walls.planes + walls.cylinders:
+        w.friction = sc.dem.wall_friction
+    state.friction[:] = sc.dem.friction
+    if sc.dem.fixed:
+        state.fixed[:] = 1
+    contact = CONTACT_MODELS[sc.dem.contact_model].from_scenario(sc.dem)
+    engine = DEMEngine(state, walls, contact, dt=sc.dem.timestep, local_damping=sc.dem.local_damping,
+                       threads=sc.dem.threads, force_timestep=sc.dem.force_timestep)
+    if getattr(specimen, "contacts", None) is not None:
+        specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
+    cyl = walls.cylinders[0]
+    geometry = RunGeometry(center=(float(cyl.center[0]), float(cyl.center[1])),
+                           container_radius=float(cyl.radius),
+                           z_bottom=float(walls["bottom"].point[2]),
+                           sample_height=float(specimen.report.sample_height))
+    grid = FluidGrid(radius=cyl.radius, sample_height=geometry.sample_height,
+                     cell_size=sc.fluid.cell_size, headroom=sc.fluid.headroom,
+                     center_x=geometry.center[0], center_y=geometry.center[1],
+                     z_bottom=geometry.z_bottom)
+    solver = PorousFlowSolver(grid, density=sc.fluid.density, viscosity=sc.fluid.viscosity,
+                              mode=sc.fluid.mode)
+    model = CoupledModel(engine, grid, solver, interval=sc.coupling.interval,
+                         gradient=GradientSchedule.from_config(sc.loading.gradient),
+                         method=sc.fluid.porosity_method, drag=sc.coupling.drag,
+                         porosity_rate=sc.coupling.porosity_rate,
+                         porosity_filter_time=sc.coupling.porosity_filter_time)
+    return model, geometry
+
+
+def exchange_count(duration: float, fluid_dt: float) -> int:
+    """Whole exchanges in ``duration`` [s] (the nearest count: 0.01 s / 2e-5 s = 500)."""
+    from erodem.coupling.cfddem import EXCHANGE_COUNT_ROUNDING
+
+    return int(np.floor(duration / fluid_dt + 0.5 + EXCHANGE_COUNT_ROUNDING))

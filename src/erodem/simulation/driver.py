@@ -1,0 +1,257 @@
+"""A seepage-erosion run: scenario -> specimen -> coupled model -> time loop -> outputs.
+
+    sim = Simulation.from_config("case.toml", run_dir="run")
+    sim.run()
+    sim.report()
+
+:class:`Simulation` only puts the parts together, each in its own module:
+:mod:`~erodem.simulation.build` (specimen and model), :mod:`~erodem.simulation.loop`
+(the time loop and its events), :mod:`~erodem.simulation.rows` (monitor rows),
+:mod:`~erodem.simulation.outputs` (files) and :mod:`~erodem.simulation.checkpoint`
+(save and restore through each object's own ``checkpoint_state``/``restore_state``).
+A checkpoint rebuilds the Verlet list first, so that a resumed run continues from
+exactly the state the uninterrupted one had (same thread count): its series equals the
+uninterrupted one and no row is lost or duplicated.
+"""
+
+from __future__ import annotations
+
+import logging
+import time as _time
+from pathlib import Path
+
+import numba
+
+from erodem import __version__
+from erodem.config.scenario import Scenario, load_scenario, parse_scenario_text
+from erodem.schedules import TimeInterval
+from erodem.simulation.build import build_model, exchange_count, obtain_specimen
+from erodem.simulation.checkpoint import load_checkpoint, save_checkpoint
+from erodem.simulation.errors import RunError
+from erodem.simulation.loop import Event, run_exchanges
+from erodem.simulation.outputs import RunOutputs
+from erodem.simulation.rows import COLUMNS, SeriesRows
+from erodem.threads import numba_threads, warn_if_oversubscribed
+
+log = logging.getLogger("erodem")
+
+#: the embedded quick default scenario of ``erodem run`` (a few minutes on 2 cores):
+#: a small gap-graded specimen (4 mm / 0.8 mm, 4:1 by mass; the reference 7.5 / 0.75 mm
+#: soil jams in so narrow a tube) at a gradient above Terzaghi's i_c, so that the
+#: specimen responds within the short run
+DEFAULT_SCENARIO = """
+name = "quick default: small gap-graded specimen (4 mm / 0.8 mm, 4:1), i = 2"
+seed = 1
+
+[sample]
+container = { diameter = 0.016, height = 0.016 }
+grading = [ { diameter = 4.0e-3, mass_fraction = 0.8 }, { diameter = 0.8e-3, mass_fraction = 0.2 } ]
+density = 2650.0
+porosity = 0.40
+# a short settling budget: the quick run starts from a nearly settled specimen
+packing = { max_steps = 60000 }
+
+[dem]
+timestep = 2e-7
+effective_modulus = 1e8
+stiffness_ratio = 1.25
+friction = 0.5
+wall_friction = 0.5
+
+[fluid]
+cell_size = 4e-3
+headroom = 0.008
+porosity_method = "exact"
+
+[coupling]
+interval = 100
+
+[loading]
+gradient = { kind = "constant", value = 2.0 }
+duration = 0.04
+
+[output]
+interval = 1e-3
+snapshot_interval = 1e-2
+checkpoint_interval = 1e-2
+"""
+
+CHECKPOINT_FILE = "checkpoint.h5"
+
+
+class Simulation:
+    """One seepage run of a validated :class:`Scenario` into ``run_dir``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The validated scenario (it needs ``[loading]``).
+    run_dir : str or Path
+        The run folder.
+    scenario_text : str, optional
+        The scenario as the user wrote it (stored beside the resolved one).
+    base_dir : Path, optional
+        Where relative paths of the scenario (``sample.file``) start; default: the
+        current folder.
+    specimen : optional
+        A ready specimen (``state``, ``walls``, ``report.sample_height``) to use instead of
+        the scenario's ``[sample]`` (tests, scripted studies).
+    """
+
+    def __init__(self, scenario: Scenario, run_dir: str | Path = "erodem-run",
+                 *, scenario_text: str | None = None, base_dir: Path | None = None,
+                 specimen=None):
+        scenario.require("run")
+        self.scenario = scenario
+        self.given_specimen = specimen
+        self.run_dir = Path(run_dir)
+        self.scenario_text = scenario_text or ""
+        self.base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+        self.model = None
+        self.geometry = None
+        self.rows: SeriesRows | None = None
+        self.outputs: RunOutputs | None = None
+
+    @classmethod
+    def from_config(cls, source: str | Path | None = None, run_dir: str | Path = "erodem-run"):
+        """Load a scenario file (``None``: the embedded default)."""
+        if source is None:
+            return cls(parse_scenario_text(DEFAULT_SCENARIO), run_dir, scenario_text=DEFAULT_SCENARIO)
+        path = Path(source)
+        scenario = load_scenario(path)
+        return cls(scenario, run_dir, scenario_text=path.read_text(), base_dir=path.parent)
+
+    # ------------------------------------------------------------------ build
+    def build(self):
+        """Specimen, DEM engine, fluid grid and solver, coupled model; returns the model."""
+        specimen = obtain_specimen(self.scenario, self.run_dir, self.base_dir, self.given_specimen)
+        self.model, self.geometry = build_model(self.scenario, specimen)
+        self.specimen = specimen
+        return self.model
+
+    @property
+    def sample_height(self) -> float:
+        """Height of the sample [m] (after :meth:`build`)."""
+        return self.geometry.sample_height
+
+    @property
+    def books(self) -> SeriesRows:
+        """The series' bookkeeping (initial masses, tracked grains) of the last run."""
+        return self.rows
+
+    # ------------------------------------------------------------------ run
+    def run(self, *, resume: bool = False, progress: bool = True) -> dict:
+        """Run (or resume) the scenario; returns the summary (also in summary.json).
+
+        The Numba thread count is ``dem.threads`` while the run runs and the caller's
+        afterwards.
+        """
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        handler = logging.FileHandler(self.run_dir / "run.log")
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+        log.addHandler(handler)
+        level = log.level
+        log.setLevel(logging.INFO)
+        try:
+            with numba_threads(self.scenario.dem.threads):
+                return self._run(resume, progress)
+        finally:
+            log.removeHandler(handler)
+            log.setLevel(level)
+            handler.close()
+
+    def _run(self, resume: bool, progress: bool) -> dict:
+        sc = self.scenario
+        ckpt = self.run_dir / CHECKPOINT_FILE
+        if resume and not ckpt.exists():
+            raise RunError(f"--resume: no checkpoint in {self.run_dir}")
+        outputs = self.outputs = RunOutputs(self.run_dir, COLUMNS)
+        outputs.write_scenario(self.scenario_text, sc.to_toml())
+        model = self.build()
+        eng = model.engine
+        warn_if_oversubscribed(numba.get_num_threads())
+        self.rows = SeriesRows(model, self.geometry, sc.seed, sc.output.measurement_radius)
+        dt_f = model.fluid_dt
+        schedules = {"series": TimeInterval(sc.output.interval, dt_f),
+                     "snapshots": TimeInterval(sc.output.snapshot_interval, dt_f),
+                     "checkpoints": TimeInterval(sc.output.checkpoint_interval, dt_f)}
+        parts = {"model": model, "rows": self.rows, "outputs": outputs, **schedules}
+        wall0, steps0 = _time.perf_counter(), eng.steps
+        if resume:
+            t_ck = load_checkpoint(ckpt, parts)
+            log.info("resumed from t = %.6g s", t_ck)
+            outputs.open_series(resume_time=t_ck)
+            steps0 = eng.steps
+        else:
+            outputs.open_series()
+            log.info("run %r: %d grains, H = %.4g m, grid %s", sc.name, eng.state.n,
+                     self.sample_height, model.grid.shape)
+        n_total = exchange_count(sc.loading.duration, dt_f)
+
+        def write_row():
+            row = self.rows.row(model)
+            outputs.write_row(row)
+            return row
+
+        def checkpoint():
+            save_checkpoint(ckpt, parts, time=eng.time)
+            log.info("checkpoint at t = %.6g s", eng.time)
+
+        events = [Event(schedules["series"], write_row),
+                  Event(schedules["snapshots"], lambda: outputs.snapshot(model)),
+                  Event(schedules["checkpoints"], checkpoint, at_end=False, before=True)]
+        status = "completed"
+        try:
+            if model.n_exchanges == 0:
+                write_row()
+                schedules["series"].advance(0)
+            run_exchanges(model, n_total, events, progress=progress, describe=_describe)
+        except Exception as err:  # a blow-up or any failure: keep what was written, diagnose
+            from erodem.engine import BlowUpError, TimestepError
+
+            status = f"failed: {err}"
+            log.error("run stopped at t = %.6g s: %s", eng.time, err)
+            if not isinstance(err, (BlowUpError, TimestepError, RunError)):
+                raise
+        finally:
+            outputs.close_series()
+        wall = _time.perf_counter() - wall0
+        summary = outputs.finish(self._summary(status, wall, eng.steps - steps0),
+                                 self.scenario_text, sc.to_toml())
+        log.info("finished: %s", status)
+        if status != "completed":
+            raise RunError(f"{status} (outputs so far are in {self.run_dir})")
+        return summary
+
+    def _summary(self, status: str, wall: float, steps: int) -> dict:
+        from erodem.io.outputs import read_series
+        from erodem.report.critical import StageThresholds, summarise_steps
+
+        model, rows = self.model, self.rows
+        series = read_series(self.run_dir / "timeseries.csv")
+        steps_summary, initiation, critical = summarise_steps(series, StageThresholds())
+        return {
+            "name": self.scenario.name, "status": status, "erodem_version": __version__,
+            "initiation_gradient": initiation, "skeleton_deformation_gradient": critical,
+            "stages": [{"gradient": st.gradient, "stage": st.stage,
+                        "fine_loss_percent": st.fine_loss_percent} for st in steps_summary],
+            "grains_initial": rows.initial_grains, "grains_final": int(model.engine.state.n),
+            "grains_eroded": int(model.eroded.count),
+            "eroded_by_fraction": {str(k): v for k, v in model.eroded.count_by_fraction().items()},
+            "simulated_time_s": model.engine.time, "dem_steps": int(model.engine.steps),
+            "exchanges": int(model.n_exchanges), "wall_time_s": wall,
+            "dem_steps_per_s": steps / wall if wall > 0 else 0.0,
+            "porosity_clamps": int(model.clamp_count), "sample_height_m": self.sample_height,
+            "tracked_grain_ids": rows.tracked,
+        }
+
+    # ------------------------------------------------------------------ report
+    def report(self) -> Path:
+        from erodem.report.figures import write_report
+
+        return write_report(self.run_dir)
+
+
+def _describe(row: dict) -> str:
+    return (f"t={row['time']:.4g}s i={row['gradient']:.3g} "
+            f"loss={row['mass_loss_percent']:.3g}%")
