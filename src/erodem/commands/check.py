@@ -43,7 +43,8 @@ def run(args) -> int:
 
             scenario_sample(sc)
     except ScenarioError as err:
-        print(err, file=sys.stderr)
+        msg = str(err)
+        print(msg if msg.startswith(str(path)) else f"{path}: {msg}", file=sys.stderr)
         return EXIT_INVALID
     print(f"{args.scenario}: " + "\n  ".join(lines))
     return 0
