@@ -216,3 +216,32 @@ def test_seed_bed_exact_porosity_matches_lattice_while_cubes_double_count():
     # the cell solid to ~0.01 in porosity
     assert np.abs(exact[:, :, :2][act] - ref[:, :, :2][act]).max() < 0.02
     assert np.abs(cubes[:, :, :2][act] - ref[:, :, :2][act]).max() > 0.1
+
+
+def test_wall_crossing_weights_change_continuously():
+    """A grain sliding into the wall: its weights change by no more than the swept volume
+    (pi r^2 dx of the ball per step dx), never by a sub-sampling lattice point's volume
+    (1/7,200 of the ball) at a time: such jumps become pressure pulses of the water's inertia
+    (docs/fluid.md section 8)."""
+    g = _grid()
+    r = 0.000375
+    phi = math.radians(30.0)
+    face_y = g.y0 + 3 * g.cell_size  # y = 5 mm: the grain straddles it
+    dx = r / 20000.0
+    base = g.radius - r + 0.05 * r
+    previous = None
+    largest = 0.0
+    for k in range(200):
+        rho = base + k * dx
+        x = np.array([[rho * math.cos(phi), face_y + 0.3 * r, 0.0125]])
+        x[0, 0] = math.sqrt(max(rho**2 - x[0, 1] ** 2, 0.0))  # keep the distance from the axis rho
+        w = grain_cell_weights(g, x, np.array([r]), "exact")
+        dense = np.zeros(g.n_cells)
+        np.add.at(dense, w.cell_index[0, : w.count[0]], w.weight[0, : w.count[0]])
+        assert w.count[0] == 2
+        if previous is not None:
+            largest = max(largest, np.abs(dense - previous).max())
+        previous = dense
+    swept = math.pi * r**2 * dx / (4.0 / 3.0 * math.pi * r**3)
+    assert largest <= 3.0 * swept
+    assert largest < 0.2 / 7200.0  # well below one lattice point's volume

@@ -217,9 +217,10 @@ def _outside_cylinder_volume(x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_
     """Sub-sampled volume [m^3] of the ball outside the cylinder, per cell of the ball's block.
 
     ``samples`` points per axis on a cell-centred lattice over the ball's bounding cube; each
-    lattice point inside the ball and outside the cylinder ``(X - cx)^2 + (Y - cy)^2 > R^2``
-    adds its share of the ball volume to the cell of ``out`` (local indices along the node
-    lists, absolute coordinates) that holds it.
+    lattice point inside the ball adds its share of the ball volume, times the fraction of a
+    lattice spacing by which it lies past the wall (0 at half a spacing inside, 1 at half a
+    spacing outside: continuous in the grain's position), to the cell of ``out`` (local
+    indices along the node lists, absolute coordinates) that holds it.
     """
     na = x_nodes.shape[0] - 1
     nb = y_nodes.shape[0] - 1
@@ -231,7 +232,6 @@ def _outside_cylinder_volume(x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_
     step = 2.0 * r / samples
     inside_count = 0
     rr = r * r
-    bb = big_r * big_r
     for i in range(samples):
         px = -r + (i + 0.5) * step
         for j in range(samples):
@@ -243,8 +243,14 @@ def _outside_cylinder_volume(x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_
                 inside_count += 1
                 qx = x + px - cx
                 qy = y + py - cy
-                if qx * qx + qy * qy <= bb:
+                # anti-aliased: a point counts outside by its distance past the wall over one
+                # lattice spacing, so the removed volume changes continuously as the grain
+                # slides along the wall (a hard in/out test jumps by one point's volume, and
+                # the water's inertia turns such jumps in dn/dt into pressure pulses)
+                past = (math.sqrt(qx * qx + qy * qy) - big_r) / step + 0.5
+                if past <= 0.0:
                     continue
+                share = min(past, 1.0)
                 if not (x_nodes[0] <= x + px < x_nodes[na] and y_nodes[0] <= y + py < y_nodes[nb]
                         and z_nodes[0] <= z + pz < z_nodes[nc]):
                     continue  # already clipped off with the grid
@@ -257,7 +263,7 @@ def _outside_cylinder_volume(x, y, z, r, x_nodes, y_nodes, z_nodes, cx, cy, big_
                 c = 0
                 while c < nc - 1 and z + pz >= z_nodes[c + 1]:
                     c += 1
-                out[a, b, c] += 1.0
+                out[a, b, c] += share
     if inside_count == 0:
         return
     dv = (4.0 / 3.0) * math.pi * r * r * r / inside_count
