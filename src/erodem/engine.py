@@ -234,15 +234,8 @@ class DEMEngine:
     def dt(self, value: float) -> None:
         self.clock.dt = value
 
-    @property
-    def time(self) -> float:
-        """Simulated time [s]: the clock's steps x dt."""
-        return self.clock.time
-
-    @property
-    def steps(self) -> int:
-        """Steps taken."""
-        return self.clock.steps
+    time = property(lambda self: self.clock.time, doc="Simulated time [s]: the clock's steps x dt.")
+    steps = property(lambda self: self.clock.steps, doc="Steps taken.")
 
     # ------------------------------------------------------------ derived quantities
     def _invalidate(self, *, timestep_check: bool = True) -> None:

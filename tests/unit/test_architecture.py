@@ -18,7 +18,7 @@ ALLOWED = {
     "integrate": {"_jit", "contact", "coupling.drag", "domain"},
     "engine": {"clock", "contact", "coupling.drag", "domain", "integrate", "neighbors", "state",
                "threads", "units"},
-    "coupling": {"_jit", "coupling.drag", "engine", "fluid", "units"},
+    "coupling": {"_jit", "coupling.drag", "engine", "fluid", "threads", "units"},
     "config": {"units", "contact", "coupling.drag"},
     "monitors": set(),
     "schedules": {"config"},

@@ -61,6 +61,7 @@ from erodem.coupling.mapping import (
 from erodem.engine import PARALLEL_MIN_GRAINS
 from erodem.fluid.grid import FluidGrid
 from erodem.fluid.solver import FlowFields, PorousFlowSolver, inlet_pressure
+from erodem.threads import numba_threads
 
 if TYPE_CHECKING:
     from erodem.engine import DEMEngine
@@ -465,15 +466,9 @@ class CoupledModel:
         milliseconds (measured 18 ms against 0.6 ms per exchange for 610 grains at load 3.8 on
         2 cores), far more than the work.
         """
-        threads = numba.get_num_threads()
-        serial = self.engine.state.n < PARALLEL_MIN_GRAINS and threads > 1
-        if serial:
-            numba.set_num_threads(1)
-        try:
+        serial = self.engine.state.n < PARALLEL_MIN_GRAINS and numba.get_num_threads() > 1
+        with numba_threads(1 if serial else None):
             return self._exchange()
-        finally:
-            if serial:
-                numba.set_num_threads(threads)
 
     def _exchange(self) -> ExchangeDiagnostics:
         t_start = _time.perf_counter()

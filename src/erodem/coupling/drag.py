@@ -42,6 +42,10 @@ CHI_0 = 3.7
 CHI_1 = 0.65
 CHI_LOGRE = 1.5
 
+#: drag laws by name (:func:`register_drag_law`, at the end of this module); the closed set
+#: of ``coupling.drag``
+DRAG_LAWS: dict[str, DragLaw] = {}
+
 
 @njit(inline="always", cache=True)
 def particle_reynolds(speed, porosity, radius, rho_f, mu_f):
@@ -110,10 +114,6 @@ class DragLaw:
     name: str
     force: object
     description: str
-
-
-#: drag laws by name; the closed set of ``coupling.drag``
-DRAG_LAWS: dict[str, DragLaw] = {}
 
 
 def register_drag_law(name: str, force, description: str) -> DragLaw:

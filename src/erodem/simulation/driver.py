@@ -101,12 +101,11 @@ class Simulation:
     def __init__(self, scenario: Scenario, run_dir: str | Path = "erodem-run",
                  *, scenario_text: str | None = None, base_dir: Path | None = None,
                  specimen=None):
-        scenario.require("run")
-        self.scenario = scenario
+        self.base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+        self.scenario = scenario.require("run", None if specimen is not None else self.base_dir)
         self.given_specimen = specimen
         self.run_dir = Path(run_dir)
         self.scenario_text = scenario_text or ""
-        self.base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
         self.model = None
         self.geometry = None
         self.rows: SeriesRows | None = None
