@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", default="implicit", choices=("implicit", "exchange", "none"),
                     help="how grain motion enters dn/dt (CoupledModel.porosity_rate)")
     ap.add_argument("--filter-time", type=float, default=None,
-                    help="[s] porosity low-pass filter (default 5 fluid steps; 0 = off)")
+                    help="[s] porosity low-pass filter (default 5e-4 s; 0 = off)")
     ap.add_argument("--interval", type=int, default=100, help="DEM steps per exchange")
     ap.add_argument("--dt", type=float, default=2e-7, help="DEM step [s]")
     ap.add_argument("--cell", type=float, default=5e-3, help="fluid cell size [m]")

@@ -247,7 +247,7 @@ class Coupling(_Section):
         "implicit", description="how grain motion enters the fluid's dn/dt (docs/fluid.md section 8)"
     )
     porosity_filter_time: bounded(ge=0.0, unit="s") | None = Field(
-        None, description="[s] low-pass filter on the porosity the fluid sees; default 5 fluid steps, 0 = off"
+        None, description="[s] low-pass filter on the porosity the fluid sees; default 5e-4 s (docs/fluid.md section 8.3), 0 = off"
     )
 
 

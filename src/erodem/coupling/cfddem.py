@@ -77,11 +77,15 @@ DEFAULT_EXCHANGE_INTERVAL = 100
 #: ``"none"`` no storage term (the fluid sees the current porosity, grains displace no water).
 POROSITY_RATES = ("implicit", "exchange", "none")
 
-#: Default time constant of the low-pass filter on the porosity the fluid sees, in fluid
-#: steps: longer than the contact duration of the seed's coarse grains (~1e-4 s = 5 x 2e-5 s,
-#: docs/fluid.md section 8), so a collision's porosity pulse is not passed on as a pressure
-#: pulse of the water's inertia, and far shorter than erosion or heave (ms to s).
-POROSITY_FILTER_STEPS = 5.0
+#: Default time constant [s] of the low-pass filter on the porosity the fluid sees. It must
+#: be longer than the events the coarse grid cannot resolve - a coarse grain's collision
+#: (pi sqrt(m*/k_n) = 7e-5 s for two 7.5 mm grains at E* = 1e8 Pa) and the bounce of a fine
+#: trickling through the skeleton while it straddles a cell face - whose reversal of
+#: dn/dt the water's inertia would turn into a pressure pulse, and far shorter than erosion
+#: and heave (ms to s). Measured on the test model at i = 0.25 for 0.05 s (docs/fluid.md
+#: section 8.4): 1e-4 s lets one such bounce reach -0.19 p_in for 60 us, 5e-4 s keeps p'
+#: within [-0.03, 0.943] p_in; at i = 4 the bulk series do not move beyond their noise.
+DEFAULT_POROSITY_FILTER_TIME_S = 5e-4
 
 #: ``"implicit"`` storage: the grains' mean velocity change over one fluid step under a
 #: pressure-gradient force increment held for the step, as a fraction of ``dt_f / rho_s``
@@ -299,7 +303,7 @@ class CoupledModel:
         How the grains' motion enters the fluid's storage term dn/dt (:data:`POROSITY_RATES`).
     porosity_filter_time : float, optional
         Time constant [s] of the first-order low-pass filter on the porosity the fluid sees
-        (default :data:`POROSITY_FILTER_STEPS` fluid steps; 0: no filter).
+        (default :data:`DEFAULT_POROSITY_FILTER_TIME_S`; 0: no filter).
 
     Notes
     -----
@@ -340,7 +344,7 @@ class CoupledModel:
         self.drag = drag
         self.porosity_rate = porosity_rate
         self.porosity_filter_time = (
-            POROSITY_FILTER_STEPS * self.fluid_dt if porosity_filter_time is None else float(porosity_filter_time)
+            DEFAULT_POROSITY_FILTER_TIME_S if porosity_filter_time is None else float(porosity_filter_time)
         )
         if not self.porosity_filter_time >= 0.0:
             raise ValueError(f"porosity_filter_time = {porosity_filter_time!r}; must be >= 0 s")
