@@ -123,6 +123,56 @@ def cells_per_axis(max_radius: float, cell_size: float) -> int:
 
 
 # ----------------------------------------------------------------------------- kernels
+#: :func:`_grain_block` outcomes.
+_BLOCK_OK = 0
+_BLOCK_BELOW = 1
+_BLOCK_OUTSIDE = 2
+_BLOCK_ABOVE = 3
+
+
+@njit(inline="always", cache=True)
+def _grain_block(x, y, z, r, x0, y0, z0, h, nx, ny, nz):
+    """The grain's extent ``[c - r, c + r]`` clipped to the grid, and the cell index ranges it spans.
+
+    Returns ``(outcome, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1)``; the outcome is
+    ``_BLOCK_BELOW`` for a centre below the grid bottom, ``_BLOCK_OUTSIDE`` for one outside the
+    grid's x-y square, ``_BLOCK_ABOVE`` for a grain wholly above the top (being removed).
+    """
+    x_hi_grid = x0 + nx * h
+    y_hi_grid = y0 + ny * h
+    z_top = z0 + nz * h
+    zl = max(z - r, z0)
+    zh = min(z + r, z_top)
+    xl = max(x - r, x0)
+    xh = min(x + r, x_hi_grid)
+    yl = max(y - r, y0)
+    yh = min(y + r, y_hi_grid)
+    outcome = _BLOCK_OK
+    if z < z0:
+        outcome = _BLOCK_BELOW
+    elif x < x0 or x >= x_hi_grid or y < y0 or y >= y_hi_grid:
+        outcome = _BLOCK_OUTSIDE
+    elif zl >= z_top:
+        outcome = _BLOCK_ABOVE
+    ia0 = int(math.floor((xl - x0) / h))
+    ia1 = min(nx - 1, int(math.floor((xh - x0) / h)))
+    ib0 = int(math.floor((yl - y0) / h))
+    ib1 = min(ny - 1, int(math.floor((yh - y0) / h)))
+    ic0 = int(math.floor((zl - z0) / h))
+    ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
+    return outcome, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1
+
+
+@njit(inline="always", cache=True)
+def _clear_grain(g, cell_index, weight, count, grid_fraction):
+    """No cells for grain ``g`` (the start of every weight kernel's grain)."""
+    for q in range(cell_index.shape[1]):
+        cell_index[g, q] = -1
+        weight[g, q] = 0.0
+    count[g] = 0
+    grid_fraction[g] = 0.0
+
+
 @njit(cache=True, parallel=True)
 def _polyhedron_weights(
     pos, radius, x0, y0, z0, h, nx, ny, nz, active, cell_index, weight, count, grid_fraction
@@ -130,46 +180,23 @@ def _polyhedron_weights(
     """Cube-overlap weights (see module docstring). Returns (n_below, n_outside, n_overflow)."""
     n = pos.shape[0]
     kmax = cell_index.shape[1]
-    x_hi_grid = x0 + nx * h
-    y_hi_grid = y0 + ny * h
-    z_top = z0 + nz * h
     n_below = 0
     n_outside = 0
     n_overflow = 0
     for g in prange(n):
-        for q in range(kmax):
-            cell_index[g, q] = -1
-            weight[g, q] = 0.0
-        count[g] = 0
-        grid_fraction[g] = 0.0
-        x = pos[g, 0]
-        y = pos[g, 1]
-        z = pos[g, 2]
-        r = radius[g]
-        if z < z0:
-            n_below += 1
+        _clear_grain(g, cell_index, weight, count, grid_fraction)
+        x, y, z, r = pos[g, 0], pos[g, 1], pos[g, 2], radius[g]
+        outcome, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1 = _grain_block(
+            x, y, z, r, x0, y0, z0, h, nx, ny, nz
+        )
+        if outcome != _BLOCK_OK:
+            n_below += outcome == _BLOCK_BELOW
+            n_outside += outcome == _BLOCK_OUTSIDE
             continue
-        if x < x0 or x >= x_hi_grid or y < y0 or y >= y_hi_grid:
-            n_outside += 1
-            continue
-        zl = max(z - r, z0)
         zh_cube = z + r
-        if zl >= z_top:
-            continue
-        zh = min(zh_cube, z_top)
-        xl = max(x - r, x0)
-        xh = min(x + r, x_hi_grid)
-        yl = max(y - r, y0)
-        yh = min(y + r, y_hi_grid)
         lx = xh - xl
         ly = yh - yl
         lz = zh - zl
-        ia0 = int(math.floor((xl - x0) / h))
-        ia1 = min(nx - 1, int(math.floor((xh - x0) / h)))
-        ib0 = int(math.floor((yl - y0) / h))
-        ib1 = min(ny - 1, int(math.floor((yh - y0) / h)))
-        ic0 = int(math.floor((zl - z0) / h))
-        ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
         m = 0
         total = 0.0
         overflow = False
@@ -281,42 +308,20 @@ def _sphere_weights(
     """Exact sphere-cell volume weights (module docstring). Returns (n_below, n_outside, n_overflow)."""
     n = pos.shape[0]
     kmax = cell_index.shape[1]
-    x_hi_grid = x0 + nx * h
-    y_hi_grid = y0 + ny * h
     z_top = z0 + nz * h
     n_below = 0
     n_outside = 0
     n_overflow = 0
     for g in prange(n):
-        for q in range(kmax):
-            cell_index[g, q] = -1
-            weight[g, q] = 0.0
-        count[g] = 0
-        grid_fraction[g] = 0.0
-        x = pos[g, 0]
-        y = pos[g, 1]
-        z = pos[g, 2]
-        r = radius[g]
-        if z < z0:
-            n_below += 1
+        _clear_grain(g, cell_index, weight, count, grid_fraction)
+        x, y, z, r = pos[g, 0], pos[g, 1], pos[g, 2], radius[g]
+        outcome, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1 = _grain_block(
+            x, y, z, r, x0, y0, z0, h, nx, ny, nz
+        )
+        if outcome != _BLOCK_OK:
+            n_below += outcome == _BLOCK_BELOW
+            n_outside += outcome == _BLOCK_OUTSIDE
             continue
-        if x < x0 or x >= x_hi_grid or y < y0 or y >= y_hi_grid:
-            n_outside += 1
-            continue
-        zl = max(z - r, z0)
-        if zl >= z_top:
-            continue
-        zh = min(z + r, z_top)
-        xl = max(x - r, x0)
-        xh = min(x + r, x_hi_grid)
-        yl = max(y - r, y0)
-        yh = min(y + r, y_hi_grid)
-        ia0 = int(math.floor((xl - x0) / h))
-        ia1 = min(nx - 1, int(math.floor((xh - x0) / h)))
-        ib0 = int(math.floor((yl - y0) / h))
-        ib1 = min(ny - 1, int(math.floor((yh - y0) / h)))
-        ic0 = int(math.floor((zl - z0) / h))
-        ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
         # part of the ball above the bottom, and the fraction of it below the top
         above_bottom = cap_volume(z0 - z, r)
         grid_fraction_g = 1.0 - cap_volume(z_top - z, r) / above_bottom
