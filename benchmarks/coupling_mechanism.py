@@ -30,8 +30,10 @@ from coupling_stability import SCENARIO
 SAMPLES = 12
 
 
-def _outside_solid(grid, x, r, method, weights):
-    """Solid [m3] each active wall-cut cell receives from grain parts outside the cylinder."""
+def _outside_solid(grid, x, r, method):
+    """Solid [m3] each active wall-cut cell receives from grain parts outside the cylinder
+    (exact: the sphere's, polyhedron: the cube's; the centroid method puts a whole grain in
+    its centre's cell, so it is not measured)."""
     out = np.zeros(grid.n_cells)
     cx, cy, big_r = grid.center_x, grid.center_y, grid.radius
     near = np.hypot(x[:, 0] - cx, x[:, 1] - cy) + np.sqrt(3.0) * r > big_r
@@ -80,15 +82,16 @@ def main(argv=None) -> int:
         resistance = np.where(act, beta / n**2, 0.0)
         gain = np.where(act, (1.0 - n) * beta * model.fluid_dt / (n**2 * rho_s), 0.0)
         cut = act & (grid.inside_fraction < 1.0 - 1e-12)
-        outside = _outside_solid(grid, s.x, s.radius, method, model.weights)
-        res[method] = dict(n=n, resistance=resistance, gain=gain, outside=outside, cut=cut, act=act,
-                           inside=grid.inside_volume)
+        outside = _outside_solid(grid, s.x, s.radius, method) if method != "centroid" else None
+        res[method] = dict(n=n, resistance=resistance, act=act)
         k = np.unravel_index(np.argmax(np.where(act, gain, -1)), grid.shape)
         print(f"{method:>10}: lowest n {n[act].min():.3f}; largest beta/n^2 {resistance.max():.3g} Pa s m-2; "
               f"largest explicit storage gain G {gain.max():.3g} at cell {tuple(int(i) for i in k)} "
-              f"(n = {n[k]:.3f}); cells with G > 2: {int((gain > 2).sum())}; "
-              f"solid from outside the cylinder in cut cells: up to {(outside[cut] / grid.inside_volume[cut]).max():.3f} "
-              f"of the cell's inside volume (total {outside.sum() * 1e9:.1f} mm3)")
+              f"(n = {n[k]:.3f}); cells with G > 2: {int((gain > 2).sum())}"
+              + ("" if outside is None else
+                 f"; solid from outside the cylinder in cut cells: up to "
+                 f"{(outside[cut] / grid.inside_volume[cut]).max():.3f} of the cell's inside volume "
+                 f"(total {outside.sum() * 1e9:.1f} mm3)"))
     ex = res["exact"]
     for method in ("polyhedron", "centroid"):
         d = res[method]["n"][ex["act"]] - ex["n"][ex["act"]]

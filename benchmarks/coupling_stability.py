@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -53,7 +54,7 @@ def _cell_report(model, cell, prev_nf) -> str:
     flat = int(np.ravel_multi_index(cell, grid.shape))
     nf = model.fluid_porosity
     dndt = (nf[cell] - prev_nf[cell]) / model.fluid_dt if prev_nf is not None else float("nan")
-    members = np.nonzero(np.any(w.cell_index[:, : w.cell_index.shape[1]] == flat, axis=1))[0]
+    members = np.nonzero(np.any(w.cell_index == flat, axis=1))[0]
     speeds = np.linalg.norm(s.v[members], axis=1) if members.size else np.zeros(1)
     big = members[s.radius[members] > 1.5 * s.radius.min()] if members.size else members
     return (f"cell {cell} inside fraction {grid.inside_fraction[cell]:.3f}, n grains {model.porosity[cell]:.4f} "
@@ -92,8 +93,6 @@ def main(argv=None) -> int:
     text = SCENARIO.format(specimen=args.specimen.resolve(), dt=args.dt, cell=args.cell, method=args.method,
                            mode=args.mode, interval=args.interval, gradient=args.gradient,
                            duration=args.duration)
-    import tempfile
-
     with tempfile.TemporaryDirectory() as tmp:
         sim = Simulation(parse_scenario_text(text), run_dir=tmp, scenario_text=text)
         model = sim.build()
@@ -103,7 +102,6 @@ def main(argv=None) -> int:
     eng, grid = model.engine, model.grid
     s = eng.state
     fine_r = s.radius.min()
-    is_fine = s.radius <= fine_r * 1.5
     active = grid.active
     n_ex = int(round(args.duration / model.fluid_dt))
     every = max(1, int(round(args.report_every / model.fluid_dt)))

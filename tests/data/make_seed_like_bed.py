@@ -46,10 +46,29 @@ def main(src: str, dst: str) -> None:
         ratio, speed = eng.unbalanced_force_ratio(), float(np.linalg.norm(st.v, axis=1).max())
         if ratio < RATIO_TOL and speed < SPEED_TOL:
             break
+    else:
+        raise SystemExit(f"not settled after {MAX_CHUNKS * CHUNK_STEPS} steps: ratio {ratio:.2e} "
+                         f"(tol {RATIO_TOL}), max speed {speed:.2e} m/s (tol {SPEED_TOL}); nothing written")
     print(f"settled under {submerged:.3f} g in {(k + 1) * CHUNK_STEPS} steps: ratio {ratio:.2e}, max speed {speed:.2e} m/s")
     st.v[:] = 0.0
     st.omega[:] = 0.0
     save_specimen(dataclasses.replace(sp, contacts=ContactHistory.capture(eng)), dst)
+    _check_at_rest(dst, model, dem.timestep, submerged)
+
+
+def _check_at_rest(path, model, dt, submerged) -> None:
+    """Reload the written fixture and check that it is at rest without damping: undamped,
+    the settled bed rings a little (ratio ~1.5e-4 after 2,000 steps), but no grain moves
+    faster than 1e-3 m/s, 30 x below the tests' speed bound."""
+    sp = load_specimen(path)
+    eng = DEMEngine(sp.state, sp.walls, model, dt=dt, gravity=submerged * np.asarray(GRAVITY_M_S2))
+    sp.contacts.apply(eng)
+    eng.run(CHUNK_STEPS)
+    ratio, speed = eng.unbalanced_force_ratio(), float(np.linalg.norm(sp.state.v, axis=1).max())
+    if not (ratio < 10 * RATIO_TOL and speed < 10 * SPEED_TOL):
+        raise SystemExit(f"{path}: reloaded, not at rest after {CHUNK_STEPS} undamped steps "
+                         f"(ratio {ratio:.2e}, max speed {speed:.2e} m/s)")
+    print(f"{path}: reloaded at rest (ratio {ratio:.2e}, max speed {speed:.2e} m/s after {CHUNK_STEPS} steps)")
 
 
 if __name__ == "__main__":

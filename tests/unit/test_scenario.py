@@ -182,3 +182,25 @@ def test_closed_sets_are_the_registries_and_the_code():
     assert choices(Coupling, "porosity_rate") == set(POROSITY_RATES)
     assert choices(Fluid, "porosity_method") == set(METHODS)
     assert choices(Fluid, "mode") == set(MODES)
+
+
+def _literal_strings(annotation) -> set[str]:
+    """The strings of the Literal inside a field annotation (through Annotated)."""
+    import typing
+
+    if typing.get_origin(annotation) is typing.Literal:
+        return set(typing.get_args(annotation))
+    return set().union(*(_literal_strings(a) for a in typing.get_args(annotation))) if typing.get_args(annotation) else set()
+
+
+def test_closed_sets_of_the_schema_are_the_models_own():
+    """config may not import the coupling models (docs/architecture.md), so the schema spells
+    their closed sets again: they must stay the models' own."""
+    from erodem.config.scenario import Coupling, Fluid
+    from erodem.coupling.cfddem import POROSITY_RATES
+    from erodem.coupling.mapping import METHODS
+    from erodem.fluid.solver import MODES
+
+    assert _literal_strings(Fluid.model_fields["porosity_method"].annotation) == set(METHODS)
+    assert _literal_strings(Fluid.model_fields["mode"].annotation) == set(MODES)
+    assert _literal_strings(Coupling.model_fields["porosity_rate"].annotation) == set(POROSITY_RATES)

@@ -505,7 +505,7 @@ class CoupledModel:
 
         # 3. fluid step ending at t
         t_fluid = _time.perf_counter()
-        fluid_n = self._porosity_seen_by_fluid(porosity, first)
+        fluid_n = self._porosity_seen_by_fluid(porosity)
         if first or self.porosity_rate == "none":
             self.solver.set_porosity(fluid_n)  # no storage term (at the start: none spurious)
         i_t = self.gradient_at(t)
@@ -546,9 +546,10 @@ class CoupledModel:
         self.timers.exchange += _time.perf_counter() - t_start
         return self.last
 
-    def _porosity_seen_by_fluid(self, porosity: np.ndarray, first: bool) -> np.ndarray:
-        """Cell porosity handed to the fluid step: the grains' through the low-pass filter."""
-        if self.porosity_filter_time == 0.0 or first or self._fluid_porosity is None:
+    def _porosity_seen_by_fluid(self, porosity: np.ndarray) -> np.ndarray:
+        """Cell porosity handed to the fluid step: the grains' through the low-pass filter
+        (the grains' own at the first exchange, when the filter has nothing yet)."""
+        if self.porosity_filter_time == 0.0 or self._fluid_porosity is None:
             self._fluid_porosity = porosity
             return porosity
         alpha = self.fluid_dt / (self.porosity_filter_time + self.fluid_dt)

@@ -491,8 +491,8 @@ class PorousFlowSolver:
         self._u_face = np.zeros(nf)
         self._cell_volume = np.ascontiguousarray(grid.inside_volume.ravel())
         self._porosity = np.ones(grid.n_cells)
-        self._pressure = np.zeros(grid.n_cells)
-        self._has_pressure = False
+        #: p' of the last step (flat), ``None`` before the first
+        self._pressure: np.ndarray | None = None
         self._zeros_cell = np.zeros(grid.n_cells)
         self._zeros_vec = np.zeros((grid.n_cells, 3))
         self.clock = Clock()
@@ -525,16 +525,11 @@ class PorousFlowSolver:
     @property
     def pressure(self) -> np.ndarray | None:
         """Excess pressure p' of the last step (nx, ny, nz) [Pa] (a copy), ``None`` before it."""
-        return self._pressure.reshape(self.grid.shape).copy() if self._has_pressure else None
+        return None if self._pressure is None else self._pressure.reshape(self.grid.shape).copy()
 
     def set_pressure(self, pressure: np.ndarray | None) -> None:
         """Set the last step's pressure (nx, ny, nz) [Pa], e.g. to restart a run (``None``: none)."""
-        if pressure is None:
-            self._pressure = np.zeros(self.grid.n_cells)
-            self._has_pressure = False
-            return
-        self._pressure = self._cell_array(pressure, "pressure").copy()
-        self._has_pressure = True
+        self._pressure = None if pressure is None else self._cell_array(pressure, "pressure").copy()
 
     def set_face_velocity(self, u_face: np.ndarray) -> None:
         """Set the face superficial velocities (nf,) [m s-1], e.g. to restart a run."""
@@ -549,7 +544,7 @@ class PorousFlowSolver:
         the clock."""
         out = {"face_velocity": self.face_velocity, "porosity": self.porosity,
                "clock": self.clock.checkpoint_state()}
-        if self._has_pressure:
+        if self._pressure is not None:
             out["pressure"] = self.pressure
         return out
 
@@ -647,7 +642,8 @@ class PorousFlowSolver:
             t.face_band_row, t.nb_ptr, t.nb_idx, t.unknown, n_new, self._porosity, b, v,
             self._cell_volume, self._u_face, rho_over_dt, visc, self.resistance_floor,
             1.0 / dt, float(inlet_pressure),
-            float(solid_response) if self._has_pressure else 0.0, self._pressure,
+            0.0 if self._pressure is None else float(solid_response),
+            self._zeros_cell if self._pressure is None else self._pressure,
             self._ab_t, self._rhs[:, 0], self._u_star, self._conductance,
         )  # fmt: skip
         if status == _STATUS_BAD_POROSITY:
@@ -667,8 +663,7 @@ class PorousFlowSolver:
             float(inlet_pressure), self._u_face, pressure, superficial, velocity, gradient,
         )  # fmt: skip
         storage = float(np.dot(self._cell_volume, n_new - self._porosity)) / dt
-        self._pressure = pressure.copy()
-        self._has_pressure = True
+        self._pressure = pressure.copy()  # FlowFields hands ``pressure`` to the caller
         if n_new is not self._porosity:
             self._porosity = n_new.copy()
         self.clock.dt = dt
