@@ -83,6 +83,68 @@ class TimestepEstimate:
         )
 
 
+@dataclass(frozen=True)
+class AutoTimestep:
+    """The automatic time step: ``dt <= safety x`` the critical step of the current contacts.
+
+    Parameters
+    ----------
+    safety : float
+        Step / critical step, in (0, 1] (docs/dem.md, "Automatic time step").
+    quantum : float, optional
+        A period [s] the step must divide into whole steps (the fluid step of a coupled
+        run): the step is then ``quantum / k`` for the smallest integer ``k`` that keeps
+        it under the bound, so exchanges stay on the fluid step.
+    """
+
+    safety: float
+    quantum: float | None = None
+
+    def __post_init__(self):
+        if not 0.0 < self.safety <= 1.0:
+            raise ValueError(f"timestep_safety = {self.safety!r}; allowed range is (0, 1]")
+        if self.quantum is not None and not (self.quantum > 0.0 and math.isfinite(self.quantum)):
+            raise ValueError(f"timestep quantum = {self.quantum!r}; must be a finite period > 0 s")
+
+    def step_for(self, critical: float) -> float:
+        """The step [s] for a critical step ``critical`` [s]: the largest that stays
+        at or under ``safety x critical`` and, with a quantum, divides it."""
+        bound = self.safety * critical
+        if self.quantum is None:
+            return bound
+        return self.quantum / steps_per_period(self.quantum, bound)
+
+
+def steps_per_period(period: float, bound: float) -> int:
+    """The fewest whole steps of at most ``bound`` [s] that cover ``period`` [s]."""
+    k = max(1, math.ceil(period / bound))
+    while period / k > bound:  # rounding of the division
+        k += 1
+    return k
+
+
+@dataclass
+class TimestepRecord:
+    """The steps an automatic-step engine took: smallest, largest and time-weighted mean
+    step [s], and how often the step was changed."""
+
+    smallest: float = math.inf
+    largest: float = 0.0
+    changes: int = 0
+
+    def note(self, dt: float) -> None:
+        self.smallest = min(self.smallest, dt)
+        self.largest = max(self.largest, dt)
+
+    def checkpoint_state(self) -> dict:
+        return {"smallest": self.smallest, "largest": self.largest, "changes": self.changes}
+
+    def restore_state(self, saved) -> None:
+        self.smallest = float(saved["smallest"])
+        self.largest = float(saved["largest"])
+        self.changes = int(saved["changes"])
+
+
 @dataclass
 class GrainInteractions(GrainArrays):
     """The engine's per-grain arrays besides the :class:`~erodem.state.ParticleState`.
@@ -207,6 +269,9 @@ class DEMEngine:
             raise ValueError(f"runaway_overlap_ratio = {runaway_overlap_ratio!r}; must be > 0")
         self.runaway_overlap_ratio = float(runaway_overlap_ratio)
         self.n_rebuilds = 0
+        #: the automatic step (:meth:`set_auto_timestep`), None for a fixed step
+        self.auto_timestep: AutoTimestep | None = None
+        self.timestep_record = TimestepRecord()
         self._params = self.model.kernel_params()
         self._status = np.zeros(4, dtype=np.int64)
         self.grains = GrainInteractions.allocate(state.n, len(self.walls.planes),
@@ -288,9 +353,30 @@ class DEMEngine:
         with numba_threads(self.threads):
             self._run(nsteps)
 
+    def run_for(self, duration: float) -> None:
+        """Advance ``duration`` [s] of simulated time exactly, in whole steps.
+
+        With an automatic step that has a quantum (:class:`AutoTimestep`), ``duration``
+        must be a whole number of quanta: the step is chosen afresh at the start (it may
+        grow) and divided by a whole number at a rebuild that lowers the bound (the
+        steps left are multiplied by it), so the run ends exactly at ``duration``.
+        Otherwise ``duration`` must be a whole number of the current step.
+        """
+        auto = self.auto_timestep
+        if auto is not None and auto.quantum is not None:
+            self.adapt_timestep(grow=True)
+            quanta = duration / auto.quantum
+            if not math.isclose(quanta, round(quanta), rel_tol=1e-9, abs_tol=1e-9):
+                raise ValueError(f"duration = {duration!r} s is not a whole number of the "
+                                 f"step quantum {auto.quantum!r} s")
+        nsteps = duration / self.dt
+        if not math.isclose(nsteps, round(nsteps), rel_tol=1e-9, abs_tol=1e-9):
+            raise ValueError(f"duration = {duration!r} s is not a whole number of steps of {self.dt!r} s")
+        self.run(round(nsteps))
+
     def _run(self, nsteps: int) -> None:
         if self._checked != (self.neighbors, self.dt):
-            self.check_timestep()
+            nsteps *= self._assess_timestep()
         done = 0
         while done < nsteps:
             if self.state.n == 0:
@@ -304,7 +390,7 @@ class DEMEngine:
                 self._raise_blowup()
             if st[leapfrog.STATUS_REBUILD]:
                 self.rebuild()
-                self.check_timestep()
+                nsteps = done + (nsteps - done) * self._assess_timestep()
 
     def _advance(self, nsteps: int) -> int:
         s, nb, g = self.state, self.neighbors, self.grains
@@ -405,6 +491,52 @@ class DEMEngine:
         )
         return TimestepEstimate(float(dt_i[i]), i, ncontacts)
 
+    def _assess_timestep(self) -> int:
+        """The fixed step checked, or the automatic one adapted, for the current list;
+        returns the whole number the step was divided by (the steps left grow by it)."""
+        if self.auto_timestep is None:
+            self.check_timestep()
+            return 1
+        return self.adapt_timestep()
+
+    def set_auto_timestep(self, safety: float, quantum: float | None = None) -> float:
+        """Choose the step automatically from now on (:class:`AutoTimestep`): at once, at
+        every list rebuild and, with a quantum, at the start of each :meth:`run_for`.
+        Returns the step [s] chosen now."""
+        self.auto_timestep = AutoTimestep(float(safety), None if quantum is None else float(quantum))
+        self.adapt_timestep(grow=True)
+        return self.dt
+
+    def adapt_timestep(self, grow: bool | None = None) -> int:
+        """Set the automatic step for the current contacts; returns the whole number the
+        step was divided by (1 when it did not shrink by a division).
+
+        Without a quantum the step is ``safety x critical``, up or down. With one, a step
+        may grow only with ``grow=True`` (at the start of a period); otherwise, if the
+        bound fell below it, it is divided by the smallest whole number that brings it
+        under the bound (so the period in progress is still covered by whole steps).
+        A fixed-step engine is left as it is (returns 1).
+        """
+        auto = self.auto_timestep
+        if auto is None:
+            return 1
+        critical = self.critical_timestep().critical
+        if not math.isfinite(critical):  # no grain can move: keep the step
+            self._checked = (self.neighbors, self.dt)
+            return 1
+        divided = 1
+        if auto.quantum is None or grow:
+            new = auto.step_for(critical)
+        else:
+            divided = steps_per_period(self.dt, auto.safety * critical)
+            new = self.dt / divided
+        if new != self.dt:
+            self.timestep_record.changes += 1
+        self.dt = new
+        self.timestep_record.note(new)
+        self._checked = (self.neighbors, self.dt)
+        return divided
+
     def check_timestep(self) -> None:
         """Raise ``TimestepError`` if dt exceeds the critical step (unless forced)."""
         if self.force_timestep:
@@ -453,6 +585,7 @@ class DEMEngine:
             "state": self.state.checkpoint_state(),
             "grains": self.grains.checkpoint_state(),
             "clock": self.clock.checkpoint_state(),
+            "timestep": self.timestep_record.checkpoint_state(),
             "fluid": {"drag_law": self.drag_law, "density": self.fluid_density,
                       "viscosity": self.fluid_viscosity},
             "pairs": {"first": nb.first, "second": nb.col, "shear": nb.shear},
@@ -467,6 +600,8 @@ class DEMEngine:
         self.state.restore_state(saved["state"])
         self.grains.restore_state(saved["grains"])
         self.clock.restore_state(saved["clock"])
+        if "timestep" in saved:  # checkpoints before the automatic step have none
+            self.timestep_record.restore_state(saved["timestep"])
         fluid = saved["fluid"]
         self.drag_law = drag_law(str(fluid["drag_law"])).name
         self.fluid_density = float(fluid["density"])

@@ -30,3 +30,5 @@ DEFAULT_FRICTION = 0.5
 DEFAULT_STIFFNESS_RATIO = 1.25
 #: Default effective modulus E* [Pa] (SPEC section 9, text value; the paper's table says 1e9).
 DEFAULT_EFFECTIVE_MODULUS_PA = 1.0e8
+#: DEM steps per fluid step (SPEC section 5: dt = 2e-7 s, dt_f = 2e-5 s).
+DEFAULT_EXCHANGE_INTERVAL = 100

@@ -55,8 +55,14 @@ def _what(sc, purpose: str) -> str:
         purpose = "run" if sc.loading is not None else "pack"
     if purpose == "run":
         return (f"valid for erodem run ({sc.name!r}; duration {sc.loading.duration:g} s, "
-                f"DEM step {sc.dem.timestep:g} s, fluid step {sc.fluid_timestep:g} s)")
+                f"DEM step {_step(sc)}, fluid step {sc.fluid_timestep:g} s)")
     if purpose == "pack":
         return (f"valid for erodem pack ({sc.name!r}; no [loading]: check it with --for run "
                 f"before a run)" if sc.loading is None else f"valid for erodem pack ({sc.name!r})")
     return f"valid for erodem assess ({sc.name!r})"
+
+
+def _step(sc) -> str:
+    if sc.auto_timestep:
+        return f"auto ({sc.dem.timestep_safety:g} x the critical step, dividing the fluid step)"
+    return f"{sc.dem.timestep:g} s"

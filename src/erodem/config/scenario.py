@@ -37,7 +37,10 @@ from erodem.config.types import (
     Number,
     OpenUnit,
     Positive,
+    AUTO,
+    StepOrAuto,
     UnitDamping,
+    UnitFraction,
     bounded,
     choice,
 )
@@ -45,6 +48,7 @@ from erodem.contact.linear import CONTACT_MODELS
 from erodem.coupling.drag import DRAG_LAWS
 from erodem.units import (
     DEFAULT_EFFECTIVE_MODULUS_PA,
+    DEFAULT_EXCHANGE_INTERVAL,
     DEFAULT_FRICTION,
     DEFAULT_STIFFNESS_RATIO,
     QUARTZ_DENSITY_KG_M3,
@@ -70,6 +74,14 @@ RENAMED_KEYS = {("sample", "grains"): "file"}
 # ------------------------------------------------------------------ defaults
 #: run time step of the reference scenarios [s] (SPEC section 5)
 DEFAULT_TIMESTEP_S = 2.0e-7
+#: fluid step [s] of the reference scenarios (SPEC section 5), the exchange period of a
+#: run with ``dem.timestep = "auto"`` that does not give ``fluid.timestep``
+DEFAULT_FLUID_TIMESTEP_S = DEFAULT_EXCHANGE_INTERVAL * DEFAULT_TIMESTEP_S
+#: automatic run step / critical step (docs/dem.md, "Automatic time step": the estimate
+#: sqrt(m / sum k) is already ~0.7-0.85 x the leapfrog stability limit of the stiffest
+#: mode; at 0.5 the bulk series of the test model at i = 4 agree with 2e-7 s within the
+#: scatter of replicate runs, benchmarks/RESULTS.md)
+DEFAULT_RUN_TIMESTEP_SAFETY = 0.5
 #: Cundall local damping used to settle samples (SPEC section 1)
 PACKING_LOCAL_DAMPING = 0.7
 #: equilibrium: mean unbalanced-force ratio below this (SPEC section 2)
@@ -131,6 +143,18 @@ class Container(_Section):
     height: Length = Field(description="sample height to fill (the lid's position) [m]")
 
 
+#: allowed values of sample.preparation (docs/specimen.md): "settled", stress-free
+#: gravity deposition; "confined", the seed's: generated through the whole height at
+#: the target porosity in the closed container, cycled with the lid fixed
+PREPARATIONS = ("settled", "confined")
+#: allowed values of sample.lid_at_seepage: the lid "removed" when seepage starts
+#: (the seed's open outlet) or kept "fixed" where the packing left it
+LID_AT_SEEPAGE = ("removed", "fixed")
+#: steps over which a packing stage's unbalanced-force ratio must reach a new low
+#: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log")
+DEFAULT_PLATEAU_STEPS = 20_000
+
+
 class Packing(_Section):
     """How the specimen is packed (deposition, fines grown in the voids, settling;
     docs/specimen.md). Every key has a default; see
@@ -172,6 +196,8 @@ class Packing(_Section):
     lid_servo: Flag = Field(True, description="the lid follows the grains")
     remove_lid: Flag = Field(False, description="remove the lid after packing and settle again")
     placement_retry_factor: OpenUnit = Field(0.95, description="radius scale factor per placement retry [-]")
+    plateau_steps: Count = Field(DEFAULT_PLATEAU_STEPS,
+                                 description="a stage whose ratio makes no new low in this many steps ends [steps]")
 
 
 class Sample(_Section):
@@ -183,6 +209,11 @@ class Sample(_Section):
     grading: list[Fraction] | None = Field(None, min_length=1, description="fractions by mass")
     density: bounded(gt=0.0, unit="kg m-3") = Field(QUARTZ_DENSITY_KG_M3, description="grain density [kg m-3]")
     porosity: OpenUnit | None = Field(None, description="target porosity n0 [-]")
+    preparation: choice(*PREPARATIONS) = Field(
+        "settled", description="settled (stress-free gravity deposition) or confined (the seed's: "
+                               "at the target porosity in the closed container, lid fixed)")
+    lid_at_seepage: choice(*LID_AT_SEEPAGE) = Field(
+        "removed", description="the lid when seepage starts: removed (open outlet) or fixed")
     packing: Packing = Packing()
 
     @field_validator("grading")
@@ -216,7 +247,10 @@ class Sample(_Section):
 
 # ------------------------------------------------------------------ [dem], [fluid], [coupling]
 class Dem(_Section):
-    timestep: bounded(gt=0.0, unit="s") = Field(DEFAULT_TIMESTEP_S, description="DEM time step [s]")
+    timestep: StepOrAuto = Field(DEFAULT_TIMESTEP_S, description='DEM time step [s], or "auto" '
+                                 '(timestep_safety x the critical step of the current contacts)')
+    timestep_safety: UnitFraction = Field(DEFAULT_RUN_TIMESTEP_SAFETY,
+                                          description='with timestep = "auto": step / critical step [-]')
     contact_model: choice(*CONTACT_MODELS) = Field("linear", description="registered contact model")
     effective_modulus: bounded(gt=0.0, unit="Pa") = Field(DEFAULT_EFFECTIVE_MODULUS_PA, description="E* [Pa]")
     stiffness_ratio: Positive = Field(DEFAULT_STIFFNESS_RATIO, description="kappa* = kn/ks [-]")
@@ -241,7 +275,8 @@ class Fluid(_Section):
 
 
 class Coupling(_Section):
-    interval: Count = Field(100, description="DEM steps per fluid step")
+    interval: Count | None = Field(None, description="DEM steps per fluid step (default 100; "
+                                                     'follows the step with dem.timestep = "auto")')
     drag: choice(*DRAG_LAWS) = Field("di_felice", description="registered drag law ('none': no drag)")
     porosity_rate: Literal["implicit", "exchange", "none"] = Field(
         "implicit", description="how grain motion enters the fluid's dn/dt (docs/fluid.md section 8)"
@@ -313,20 +348,48 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _consistent_steps(self):
-        expected = self.coupling.interval * self.dem.timestep
+        if self.auto_timestep:
+            if self.coupling.interval is not None:
+                raise ValueError(
+                    f"coupling.interval = {self.coupling.interval}: with dem.timestep = \"auto\" the "
+                    f"DEM steps per fluid step follow the step (fluid.timestep / dem step); "
+                    f"remove coupling.interval and set fluid.timestep instead")
+            return self
+        expected = self.exchange_interval * self.dem.timestep
         if self.fluid.timestep is not None and not math.isclose(
             self.fluid.timestep, expected, rel_tol=TIMESTEP_CONSISTENCY_RTOL
         ):
             raise ValueError(
                 f"fluid.timestep = {self.fluid.timestep:g} s must equal coupling.interval x "
-                f"dem.timestep = {self.coupling.interval} x {self.dem.timestep:g} = {expected:g} s"
+                f"dem.timestep = {self.exchange_interval} x {self.dem.timestep:g} = {expected:g} s"
             )
         return self
 
     @property
+    def auto_timestep(self) -> bool:
+        """Whether the DEM step is chosen automatically (``dem.timestep = "auto"``)."""
+        return self.dem.timestep == AUTO
+
+    @property
+    def exchange_interval(self) -> int | None:
+        """DEM steps per fluid step (``None`` with the automatic step: it follows the step)."""
+        if self.auto_timestep:
+            return None
+        return self.coupling.interval if self.coupling.interval is not None else DEFAULT_EXCHANGE_INTERVAL
+
+    @property
     def fluid_timestep(self) -> float:
-        """The fluid step [s] (interval x DEM step)."""
-        return self.coupling.interval * self.dem.timestep
+        """The fluid step [s]: interval x DEM step, or with the automatic step
+        ``fluid.timestep`` (default :data:`DEFAULT_FLUID_TIMESTEP_S`)."""
+        if self.auto_timestep:
+            return self.fluid.timestep if self.fluid.timestep is not None else DEFAULT_FLUID_TIMESTEP_S
+        return self.exchange_interval * self.dem.timestep
+
+    @property
+    def reference_timestep(self) -> float:
+        """A fixed DEM step [s] for what needs one before any contact exists (the
+        packing's reference step): ``dem.timestep``, or the SPEC's 2e-7 s with "auto"."""
+        return DEFAULT_TIMESTEP_S if self.auto_timestep else self.dem.timestep
 
     # ------------------------------------------------------------ what a command needs
     def require(self, purpose: str, base_dir: str | Path | None = None) -> "Scenario":

@@ -89,3 +89,24 @@ OpenUnit = bounded(gt=0.0, lt=1.0)
 UnitDamping = bounded(ge=0.0, lt=1.0)
 #: a whole number >= 1
 Count = bounded(ge=1, integer=True)
+#: in (0, 1]
+UnitFraction = bounded(gt=0.0, le=1.0)
+
+
+#: the word that asks for a quantity chosen by erodem (``dem.timestep = "auto"``)
+AUTO = "auto"
+
+
+def _step_or_auto(value):
+    if isinstance(value, str):
+        if value != AUTO:
+            raise ValueError(f'Input should be a time step > 0 s or "{AUTO}"')
+        return value
+    value = _number(value)
+    if not value > 0.0:
+        raise ValueError(f'Input should be greater than 0 s (a time step) or "{AUTO}"')
+    return value
+
+
+#: a time step [s] > 0, or "auto"
+StepOrAuto = Annotated[float | Literal["auto"], BeforeValidator(_step_or_auto)]

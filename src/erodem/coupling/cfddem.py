@@ -62,12 +62,11 @@ from erodem.engine import PARALLEL_MIN_GRAINS
 from erodem.fluid.grid import FluidGrid
 from erodem.fluid.solver import FlowFields, PorousFlowSolver, inlet_pressure
 from erodem.threads import numba_threads
+from erodem.units import DEFAULT_EXCHANGE_INTERVAL
 
 if TYPE_CHECKING:
     from erodem.engine import DEMEngine
 
-#: DEM steps per fluid step (SPEC section 5: dt = 2e-7 s, dt_f = 2e-5 s).
-DEFAULT_EXCHANGE_INTERVAL = 100
 
 #: How the grains' motion enters the fluid's storage term ``dn/dt`` (docs/fluid.md section 8):
 #: ``"implicit"`` (default) the change of the cell porosity over the exchange interval, plus
@@ -280,7 +279,9 @@ class CoupledModel:
     Parameters
     ----------
     engine : DEMEngine
-        The DEM (its time step ``engine.dt`` [s] sets ``dt_f = interval * engine.dt``).
+        The DEM (its time step ``engine.dt`` [s] sets ``dt_f = interval * engine.dt``;
+        an engine with an automatic step whose quantum is the fluid step keeps ``dt_f`` =
+        that quantum: :meth:`DEMEngine.set_auto_timestep`).
     grid : FluidGrid
         Fluid grid covering the container; its ``sample_height`` H [m] converts the gradient
         into the inlet pressure and its ``z_outlet`` [m] is the erosion plane.
@@ -378,8 +379,16 @@ class CoupledModel:
 
     @property
     def fluid_dt(self) -> float:
-        """Fluid step ``dt_f = interval * engine.dt`` [s]."""
-        return self.interval * self.engine.dt
+        """Fluid step [s]: ``interval * engine.dt``, or, when the engine chooses its step
+        automatically with the fluid step as its quantum, that quantum (the DEM step is
+        then ``dt_f / k`` and ``interval`` follows it)."""
+        quantum = self._step_quantum
+        return quantum if quantum is not None else self.interval * self.engine.dt
+
+    @property
+    def _step_quantum(self) -> float | None:
+        auto = self.engine.auto_timestep
+        return None if auto is None else auto.quantum
 
     @property
     def density(self) -> float:
@@ -584,7 +593,11 @@ class CoupledModel:
         for _ in range(int(n_exchanges)):
             self.exchange()
             t0 = _time.perf_counter()
-            self.engine.run(self.interval)
+            if self._step_quantum is None:
+                self.engine.run(self.interval)
+            else:  # the automatic step: one fluid step of DEM, the step chosen at its start
+                self.engine.run_for(self.fluid_dt)
+                self.interval = round(self.fluid_dt / self.engine.dt)
             self.timers.dem += _time.perf_counter() - t0
             if callback is not None:
                 callback(self)

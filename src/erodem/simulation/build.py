@@ -72,7 +72,8 @@ def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=Non
 def build_model(scenario: Scenario, specimen):
     """The coupled model of ``scenario`` on ``specimen``; returns (model, geometry).
 
-    The lid is taken off, the scenario's friction set on grains and walls, the
+    The lid is taken off (``sample.lid_at_seepage = "removed"``, the default) or kept
+    where the packing left it (``"fixed"``), the scenario's friction set on grains and walls, the
     specimen's contact histories applied, and the fluid grid laid over the sample.
     """
     from erodem.contact.linear import CONTACT_MODELS
@@ -84,18 +85,20 @@ def build_model(scenario: Scenario, specimen):
 
     sc = scenario
     state, walls = specimen.state, specimen.walls
-    if "lid" in walls.names:
-        walls.remove("lid")
+    if "lid" in walls.names and sc.sample.lid_at_seepage == "removed":
+        walls.remove("lid")  # sample.lid_at_seepage: "removed" (open outlet) or "fixed"
     for w in walls.planes + walls.cylinders:
         w.friction = sc.dem.wall_friction
     state.friction[:] = sc.dem.friction
     if sc.dem.fixed:
         state.fixed[:] = 1
     contact = CONTACT_MODELS[sc.dem.contact_model].from_scenario(sc.dem)
-    engine = DEMEngine(state, walls, contact, dt=sc.dem.timestep, local_damping=sc.dem.local_damping,
+    engine = DEMEngine(state, walls, contact, dt=sc.reference_timestep, local_damping=sc.dem.local_damping,
                        threads=sc.dem.threads, force_timestep=sc.dem.force_timestep)
     if getattr(specimen, "contacts", None) is not None:
         specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
+    if sc.auto_timestep:  # dt_f / k under the bound of the specimen's contacts (docs/dem.md)
+        engine.set_auto_timestep(sc.dem.timestep_safety, quantum=sc.fluid_timestep)
     cyl = walls.cylinders[0]
     geometry = RunGeometry(center=(float(cyl.center[0]), float(cyl.center[1])),
                            container_radius=float(cyl.radius),
@@ -107,7 +110,7 @@ def build_model(scenario: Scenario, specimen):
                      z_bottom=geometry.z_bottom)
     solver = PorousFlowSolver(grid, density=sc.fluid.density, viscosity=sc.fluid.viscosity,
                               mode=sc.fluid.mode)
-    model = CoupledModel(engine, grid, solver, interval=sc.coupling.interval,
+    model = CoupledModel(engine, grid, solver, interval=sc.exchange_interval or round(sc.fluid_timestep / engine.dt),
                          gradient=GradientSchedule.from_config(sc.loading.gradient),
                          method=sc.fluid.porosity_method, drag=sc.coupling.drag,
                          porosity_rate=sc.coupling.porosity_rate,

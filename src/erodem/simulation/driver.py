@@ -240,6 +240,7 @@ class Simulation:
             "simulated_time_s": model.engine.time, "dem_steps": int(model.engine.steps),
             "exchanges": int(model.n_exchanges), "wall_time_s": wall,
             "dem_steps_per_s": steps / wall if wall > 0 else 0.0,
+            "dem_timestep": _timestep_summary(self.scenario, model.engine),
             "porosity_clamps": int(model.clamp_count), "sample_height_m": self.sample_height,
             "tracked_grain_ids": rows.tracked,
         }
@@ -249,6 +250,17 @@ class Simulation:
         from erodem.report.figures import write_report
 
         return write_report(self.run_dir)
+
+
+def _timestep_summary(sc, engine) -> dict:
+    """The DEM step of a run: "fixed" with its value, or "auto" with the safety and the
+    smallest, largest and mean step taken [s] (mean = simulated time / steps)."""
+    if not sc.auto_timestep:
+        return {"mode": "fixed", "step_s": float(engine.dt)}
+    rec = engine.timestep_record
+    return {"mode": "auto", "safety": sc.dem.timestep_safety, "smallest_s": rec.smallest,
+            "largest_s": rec.largest, "mean_s": engine.time / max(engine.steps, 1),
+            "changes": rec.changes, "fluid_step_s": sc.fluid_timestep}
 
 
 def _describe(row: dict) -> str:

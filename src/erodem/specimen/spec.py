@@ -89,8 +89,13 @@ class DemSettings:
 
     @classmethod
     def from_scenario(cls, dem: schema.Dem) -> "DemSettings":
-        """The packing's settings of a scenario's validated ``[dem]``."""
-        return cls(**{f.name: getattr(dem, f.name) for f in dataclasses.fields(cls)})
+        """The packing's settings of a scenario's validated ``[dem]`` (with
+        ``timestep = "auto"`` the packing's reference step is the SPEC's 2e-7 s: the run
+        chooses its own step from the packed contacts)."""
+        settings = {f.name: getattr(dem, f.name) for f in dataclasses.fields(cls)}
+        if settings["timestep"] == schema.AUTO:
+            settings["timestep"] = DEFAULT_TIMESTEP_S
+        return cls(**settings)
 
 
 def _packing_parameters():

@@ -36,7 +36,7 @@ def packing_inputs(scenario, base_dir: Path):
         return r.spec, r.dem
     sc = scenario
     spec = specimen.SampleSpec.from_scenario(sc.to_toml_dict())
-    dem = specimen.DemSettings(timestep=sc.dem.timestep, effective_modulus=sc.dem.effective_modulus,
+    dem = specimen.DemSettings(timestep=sc.reference_timestep, effective_modulus=sc.dem.effective_modulus,
                                stiffness_ratio=sc.dem.stiffness_ratio, friction=sc.dem.friction,
                                wall_friction=sc.dem.wall_friction)
     return spec, dem
