@@ -182,3 +182,82 @@ def test_blas_thread_count_is_restored():
         s.step(DT, beta=np.full(g.shape, 1e5), inlet_pressure=100.0)
         after = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
     assert before == after
+
+
+# ------------------------------------------------------------------ interface-cell gradient
+#: The cell gradient is each face's half-cell gradient on the cell's side; in a 1-D steady
+#: column that is the cell's own Darcy gradient exactly, up to the round-off of the solve.
+GRADIENT_RTOL = 1.0e-10
+#: The old cell gradient, the mean of the two face differences, reads 0.75 of the soil's in
+#: the top soil cell under clear water (docs/fluid.md section 2.5): a 25 % shortfall.
+OLD_SHORTFALL = 0.25
+#: transient steps of 1e-2 s to steady state (the start-up time rho / (beta / n) is < 1e-4 s)
+STEADY_STEPS = 200
+
+
+def _column(n_k, beta_k, vbar_k, mode, p_in):
+    """Steady 1-D column (one cell across) with per-layer n, beta, vbar_z; returns FlowFields."""
+    nz = len(n_k)
+    g = FluidGrid(0.01, 0.02 * nz, 0.02, 0.0, n_lateral=1)  # one 20 mm cell across
+    assert g.shape == (1, 1, nz)
+    shape = g.shape
+    por = np.broadcast_to(n_k, shape).copy()
+    beta = np.broadcast_to(beta_k, shape).copy()
+    vbar = np.zeros(shape + (3,))
+    vbar[..., 2] = np.broadcast_to(vbar_k, shape)
+    s = PorousFlowSolver(g, mode=mode, resistance_floor=None if mode == "transient" else 1e-30)
+    s.set_porosity(por)
+    dt, steps = (DT, 1) if mode == "darcy" else (1e-2, STEADY_STEPS)
+    for _ in range(steps):
+        f = s.step(dt, porosity=por, beta=beta, grain_velocity=vbar, inlet_pressure=p_in)
+    return g, f
+
+
+def _layered(nz, n_soil, rng):
+    n_k = rng.uniform(0.3, 0.6, nz)
+    beta_k = rng.uniform(1e5, 1e6, nz)
+    n_k[n_soil:], beta_k[n_soil:] = 1.0, 0.0  # clear water above the soil
+    return n_k, beta_k
+
+
+@pytest.mark.parametrize("mode", ["darcy", "transient"])
+def test_cell_gradient_under_clear_water_is_the_soil_darcy_gradient(mode):
+    """A uniform soil layer of 3 cells under 2 cells of clear water: every soil cell reads
+    the soil's analytic Darcy gradient -p_in / H_soil (the water loses no head), the water
+    cells 0; the mean of the two face differences under-reads the top soil cell by 25 %."""
+    nz, n_soil, p_in = 5, 3, 300.0
+    n_k = np.where(np.arange(nz) < n_soil, 0.4, 1.0)
+    beta_k = np.where(np.arange(nz) < n_soil, 4e5, 0.0)
+    g, f = _column(n_k, beta_k, np.zeros(nz), mode, p_in)
+    h = g.cell_size
+    exact = -p_in / (n_soil * h)
+    grad = f.pressure_gradient[0, 0, :, 2]
+    np.testing.assert_allclose(grad[:n_soil], exact, rtol=GRADIENT_RTOL)
+    np.testing.assert_allclose(grad[n_soil:], 0.0, atol=GRADIENT_RTOL * abs(exact))
+    p = f.pressure[0, 0]
+    old_top = 0.5 * ((p[n_soil] - p[n_soil - 1]) + (p[n_soil - 1] - p[n_soil - 2])) / h
+    assert old_top / exact == pytest.approx(1.0 - OLD_SHORTFALL, rel=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["darcy", "transient"])
+def test_cell_gradient_is_each_layers_darcy_gradient(mode):
+    """Random layers with moving grains, clear water above: each cell's gradient is its own
+    Darcy gradient -r_k (U - n_k vbar_k), r = beta / n^2, with the series flux
+    U = (p_in + h sum r_k n_k vbar_k) / (h sum r_k)."""
+    rng = np.random.default_rng(7)
+    nz, n_soil, p_in = 7, 5, 500.0
+    n_k, beta_k = _layered(nz, n_soil, rng)
+    vbar_k = np.where(np.arange(nz) < n_soil, rng.normal(0.0, 2e-4, nz), 0.0)
+    g, f = _column(n_k, beta_k, vbar_k, mode, p_in)
+    h = g.cell_size
+    r_k = beta_k / n_k**2
+    u = (p_in + h * np.sum(r_k * n_k * vbar_k)) / (h * np.sum(r_k))
+    assert f.superficial_velocity[0, 0, :, 2] == pytest.approx(np.full(nz, u), rel=GRADIENT_RTOL)
+    expected = -r_k * (u - n_k * vbar_k)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(f.pressure_gradient[0, 0, :, 2], expected, rtol=0, atol=GRADIENT_RTOL * scale)
+    # the layers differ enough that the mean of the face differences is far off somewhere
+    p = np.concatenate([[p_in], f.pressure[0, 0], [0.0]])
+    d = np.concatenate([[0.5 * h], np.full(nz - 1, h), [0.5 * h]])
+    old = 0.5 * (np.diff(p)[:-1] / d[:-1] + np.diff(p)[1:] / d[1:])
+    assert np.abs(old - expected).max() > 0.05 * scale

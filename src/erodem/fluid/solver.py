@@ -109,8 +109,10 @@ class FlowFields:
         (the mean of the two opposite face fluxes over the cell's mean cross-section).
     pressure_gradient : ndarray, (nx, ny, nz, 3)
         Cell pressure gradient grad p' [Pa m-1]: per axis the open-area weighted mean of the
-        two opposite face differences (boundary faces use the Dirichlet value at h/2; a
-        closed face does not count; both closed gives 0).
+        two opposite faces' gradients in the cell's half (each face difference split between
+        its two half cells by their drag, so a cell under clear water reads its own Darcy
+        gradient, docs/fluid.md section 2.5; boundary faces use the Dirichlet value at h/2;
+        a closed face does not count; both closed gives 0).
     inlet_flux, outlet_flux : float
         Volume flux [m3 s-1] in through the bottom and out through the top (positive upward).
     storage_rate : float
@@ -271,7 +273,7 @@ def _assemble(
     face_left, face_right, face_dir, face_kind, face_area, face_dist, face_band_row,
     nb_ptr, nb_idx, unknown, porosity_new, porosity_old, beta, grain_velocity,
     cell_volume, u_old, rho_over_dt, visc_over_h2, resistance_floor, inv_dt, p_in,
-    solid_response, pressure_old, ab_t, rhs, u_star, conductance,
+    solid_response, via_pressure_gradient, via_drag, pressure_old, ab_t, rhs, u_star, conductance,
 ):  # fmt: skip
     """Assemble the banded SPD pressure system and the predictor (see module docstring).
 
@@ -313,6 +315,7 @@ def _assemble(
             n_f = porosity_new[c]
             r_f = beta[c] / (n_f * n_f)
             s_f = n_f * r_f * n_f * grain_velocity[c, d]
+        beta_f = n_f * n_f * r_f  # the grains' own (before the floor)
         if r_f < resistance_floor:
             r_f = resistance_floor
         visc = 0.0
@@ -331,8 +334,11 @@ def _assemble(
             mr = unknown[cr]
             if solid_response > 0.0:
                 # implicit solid response to the pressure increment (docs/fluid.md section 8):
-                # solid flux change -(1 - n_f) A_f s (dp_R - dp_L) / d_f, dp = p - p_old
-                k_s = face_area[f] * (1.0 - n_f) * solid_response / face_dist[f]
+                # solid flux change -c_f A_f s (dp_R - dp_L) / d_f, dp = p - p_old, through
+                # the pressure-gradient force (c_f = 1 - n_f) and/or the drag on the fluid's
+                # velocity change (c_f = beta_f / a_f; n_f in the Darcy limit)
+                c_f = via_pressure_gradient * (1.0 - n_f) + via_drag * beta_f / a_f
+                k_s = face_area[f] * c_f * solid_response / face_dist[f]
                 dp_old = pressure_old[cl] - pressure_old[cr]
                 rhs[ml] += k_s * dp_old
                 rhs[mr] -= k_s * dp_old
@@ -356,34 +362,59 @@ def _assemble(
 
 @njit(cache=True)
 def _correct(
-    face_left, face_right, face_kind, face_area, face_dist, unknown,
-    cell_face_minus, cell_face_plus, porosity_new, cell_volume, cell_size,
+    face_left, face_right, face_dir, face_kind, face_area, face_dist, unknown,
+    cell_face_minus, cell_face_plus, porosity_new, beta, grain_velocity, resistance_floor,
+    cell_volume, cell_size,
     solution, u_star, conductance, p_in, u_face, pressure, superficial, velocity, gradient,
 ):  # fmt: skip
     """Velocity correction and cell fields; returns (inlet_flux, outlet_flux) [m3 s-1].
 
     Writes ``u_face`` (nf,) [m s-1] and the flat cell arrays ``pressure`` (ncell,),
     ``superficial``, ``velocity``, ``gradient`` (ncell, 3).
+
+    The cell gradient is built from each face's *half-cell* gradient on the cell's side
+    (docs/fluid.md section 2.5). An interior face's momentum equation splits exactly into
+    a part common to the face (inertia and viscosity, over ``n_f``) and the two half cells'
+    drag parts ``D_c = -r_c (U_f - n_c vbar_c)``; the face difference is their mean,
+    ``(p_R - p_L)/h = I_f / n_f + (D_L + D_R) / 2``, so the half on side c reads
+    ``(p_R - p_L)/h + (D_c - D_other) / 2``. Where the face resistance was floored (two
+    grain-free cells in Darcy mode) the face difference is taken as uniform.
     """
     ncell = unknown.shape[0]
     for c in range(ncell):
         m = unknown[c]
         pressure[c] = solution[m] if m >= 0 else 0.0
     nf = face_left.shape[0]
-    face_grad = np.empty(nf)
+    grad_left = np.empty(nf)  # the face's gradient in the half cell on its minus side
+    grad_right = np.empty(nf)  # ... on its plus side
     q_in = 0.0
     q_out = 0.0
     for f in range(nf):
         kind = face_kind[f]
+        cl = face_left[f]
+        cr = face_right[f]
         if kind == 0:
-            dp = pressure[face_right[f]] - pressure[face_left[f]]
+            dp = pressure[cr] - pressure[cl]
         elif kind == 1:
-            dp = pressure[face_right[f]] - p_in
+            dp = pressure[cr] - p_in
         else:
-            dp = -pressure[face_left[f]]
-        face_grad[f] = dp / face_dist[f]
+            dp = -pressure[cl]
         u = u_star[f] - conductance[f] * dp
         u_face[f] = u
+        grad = dp / face_dist[f]
+        split = 0.0
+        if kind == 0:
+            d = face_dir[f]
+            nl = porosity_new[cl]
+            nr = porosity_new[cr]
+            rl = beta[cl] / (nl * nl)
+            rr = beta[cr] / (nr * nr)
+            if 0.5 * (rl + rr) >= resistance_floor:
+                # (D_R - D_L) / 2 with D_c = -r_c (U_f - n_c vbar_c)
+                split = 0.5 * (-(rr - rl) * u + rr * nr * grain_velocity[cr, d]
+                               - rl * nl * grain_velocity[cl, d])
+        grad_left[f] = grad - split
+        grad_right[f] = grad + split
         if kind == 1:
             q_in += face_area[f] * u
         elif kind == 2:
@@ -402,13 +433,13 @@ def _correct(
             flux = 0.0
             weighted = 0.0
             open_area = 0.0
-            if fm >= 0:
+            if fm >= 0:  # the cell is the face's plus side
                 flux += face_area[fm] * u_face[fm]
-                weighted += face_area[fm] * face_grad[fm]
+                weighted += face_area[fm] * grad_right[fm]
                 open_area += face_area[fm]
-            if fp >= 0:
+            if fp >= 0:  # the cell is the face's minus side
                 flux += face_area[fp] * u_face[fp]
-                weighted += face_area[fp] * face_grad[fp]
+                weighted += face_area[fp] * grad_left[fp]
                 open_area += face_area[fp]
             su = 0.5 * flux / mean_section
             superficial[c, d] = su
@@ -591,6 +622,7 @@ class PorousFlowSolver:
         grain_velocity: np.ndarray | None = None,
         inlet_pressure: float = 0.0,
         solid_response: float = 0.0,
+        pressure_gradient_force: bool = True,
     ) -> FlowFields:
         """Advance the fluid one step of ``dt`` with the new grain fields.
 
@@ -614,6 +646,12 @@ class PorousFlowSolver:
             ``(1 - n_f) A_f s / d_f`` on the pressure increment since the last step
             (docs/fluid.md section 8); it leaves a steady state unchanged. Ignored until the
             solver has a previous pressure (its first step).
+        pressure_gradient_force : bool
+            Whether the grains feel the pressure-gradient force ``-V grad p'`` (SPEC section
+            4). ``False`` (the seed-comparison variant: drag and buoyancy only): the solid
+            answers a pressure increment only through the drag of the fluid's velocity
+            change, and the conductance above becomes ``(beta_f / a_f) A_f s / d_f``
+            (``n_f A_f s / d_f`` in the Darcy limit; 0 where no grains are).
         inlet_pressure : float
             Excess pressure p_in at the inlet [Pa] (see :func:`inlet_pressure`).
 
@@ -643,6 +681,7 @@ class PorousFlowSolver:
             self._cell_volume, self._u_face, rho_over_dt, visc, self.resistance_floor,
             1.0 / dt, float(inlet_pressure),
             0.0 if self._pressure is None else float(solid_response),
+            1.0 if pressure_gradient_force else 0.0, 0.0 if pressure_gradient_force else 1.0,
             self._zeros_cell if self._pressure is None else self._pressure,
             self._ab_t, self._rhs[:, 0], self._u_star, self._conductance,
         )  # fmt: skip
@@ -657,9 +696,9 @@ class PorousFlowSolver:
         velocity = np.empty((ncell, 3))
         gradient = np.empty((ncell, 3))
         q_in, q_out = _correct(
-            t.face_left, t.face_right, t.face_kind, t.face_area, t.face_dist,
-            t.unknown, t.cell_face_minus, t.cell_face_plus, n_new, self._cell_volume,
-            self.grid.cell_size, solution, self._u_star, self._conductance,
+            t.face_left, t.face_right, t.face_dir, t.face_kind, t.face_area, t.face_dist,
+            t.unknown, t.cell_face_minus, t.cell_face_plus, n_new, b, v, self.resistance_floor,
+            self._cell_volume, self.grid.cell_size, solution, self._u_star, self._conductance,
             float(inlet_pressure), self._u_face, pressure, superficial, velocity, gradient,
         )  # fmt: skip
         storage = float(np.dot(self._cell_volume, n_new - self._porosity)) / dt
