@@ -464,23 +464,37 @@ class DEMEngine:
         self._invalidate()
 
     # ---------------------------------------------------------- time step
-    def critical_timestep(self) -> TimestepEstimate:
-        """Critical step of the current contacts [s].
+    def critical_timestep(self, possible: bool = False) -> TimestepEstimate:
+        """Critical step of the current contacts [s], or with ``possible`` of every
+        contact that can form before the next list rebuild.
 
         Per grain, dt_i = min(sqrt(m/sum k_n), sqrt(I/(r^2 sum k_s))); a grain
         with no contact is assessed as touching one wall (its stiffest likely contact).
+        With ``possible`` the sums run over every pair of the Verlet list (no contact
+        can form outside it before the next rebuild) and the walls touched, at least one:
+        the bound then holds until the next rebuild, whatever touches meanwhile (the
+        automatic step uses it; docs/dem.md).
         """
         s, nb = self.state, self.neighbors
         if s.n == 0:
             return TimestepEstimate(math.inf, -1, 0)
         pkn, pks, wkn, wks = self._stiffness()
         mass, inertia = self._masses()
-        kn_sum, ks_sum = leapfrog.contact_stiffness_sums(
-            nb.first, nb.col, nb.half_overlap, pkn, pks, wkn, wks, self.plane_fn, self.cyl_fn,
-        )
-        lonely = kn_sum == 0.0
-        kn_sum[lonely] = wkn[lonely]
-        ks_sum[lonely] = wks[lonely]
+        if possible:
+            kn_sum, ks_sum = leapfrog.contact_stiffness_sums(
+                nb.first, nb.col, np.ones(nb.col.shape[0]), pkn, pks, wkn, wks,
+                np.zeros((0, s.n)), np.zeros((0, s.n)),
+            )
+            walls = np.maximum((self.plane_fn > 0).sum(axis=0) + (self.cyl_fn > 0).sum(axis=0), 1)
+            kn_sum += walls * wkn
+            ks_sum += walls * wks
+        else:
+            kn_sum, ks_sum = leapfrog.contact_stiffness_sums(
+                nb.first, nb.col, nb.half_overlap, pkn, pks, wkn, wks, self.plane_fn, self.cyl_fn,
+            )
+            lonely = kn_sum == 0.0
+            kn_sum[lonely] = wkn[lonely]
+            ks_sum[lonely] = wks[lonely]
         dt_i = np.minimum(
             np.sqrt(mass / kn_sum), np.sqrt(inertia / (s.radius**2 * ks_sum))
         )
@@ -520,7 +534,7 @@ class DEMEngine:
         auto = self.auto_timestep
         if auto is None:
             return 1
-        critical = self.critical_timestep().critical
+        critical = self.critical_timestep(possible=True).critical
         if not math.isfinite(critical):  # no grain can move: keep the step
             self._checked = (self.neighbors, self.dt)
             return 1

@@ -77,11 +77,13 @@ DEFAULT_TIMESTEP_S = 2.0e-7
 #: fluid step [s] of the reference scenarios (SPEC section 5), the exchange period of a
 #: run with ``dem.timestep = "auto"`` that does not give ``fluid.timestep``
 DEFAULT_FLUID_TIMESTEP_S = DEFAULT_EXCHANGE_INTERVAL * DEFAULT_TIMESTEP_S
-#: automatic run step / critical step (docs/dem.md, "Automatic time step": the estimate
-#: sqrt(m / sum k) is already ~0.7-0.85 x the leapfrog stability limit of the stiffest
-#: mode; at 0.5 the bulk series of the test model at i = 4 agree with 2e-7 s within the
-#: scatter of replicate runs, benchmarks/RESULTS.md)
-DEFAULT_RUN_TIMESTEP_SAFETY = 0.5
+#: automatic run step / critical step of every contact possible before the next rebuild
+#: (docs/dem.md, "Automatic time step": the per-grain estimate sqrt(m / sum k) is at most
+#: 1/1.2 of the leapfrog stability limit of the stiffest mode (Gershgorin), so 0.8 keeps the
+#: step under 0.67 of it even if every listed pair touches; an elastic binary collision
+#: then keeps its energy within 2 %, and the bulk series of a heaving bed agree with a
+#: fixed 1e-7 s step within 0.1 %, benchmarks/RESULTS.md)
+DEFAULT_RUN_TIMESTEP_SAFETY = 0.8
 #: Cundall local damping used to settle samples (SPEC section 1)
 PACKING_LOCAL_DAMPING = 0.7
 #: equilibrium: mean unbalanced-force ratio below this (SPEC section 2)
@@ -283,6 +285,10 @@ class Coupling(_Section):
     )
     porosity_filter_time: bounded(ge=0.0, unit="s") | None = Field(
         None, description="[s] low-pass filter on the porosity the fluid sees; default 5e-4 s (docs/fluid.md section 8.3), 0 = off"
+    )
+    pressure_gradient_force: Flag = Field(
+        True, description="grains feel -V grad p' (SPEC section 4); false: drag and buoyancy only, "
+                          "the seed-comparison variant (docs/fluid.md section 7.5)"
     )
 
 
