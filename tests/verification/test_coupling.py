@@ -225,7 +225,7 @@ HEAVE_RISE = 0.05 * HEAVE_D  # top-layer rise that counts as heave [m]
 HEAVE_ELASTIC_FRACTION = 0.1
 
 
-def _heave_run(ratio):
+def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     """Settle a uniform bed, then load it at i = ratio x i_c; returns (i_c, rise [m]).
 
     The bed: 8 layers of 2.5 mm grains in vertical columns on a triangular lattice (no
@@ -240,20 +240,28 @@ def _heave_run(ratio):
     force would fall 25 % short in that cell and heave would start at ~1.1 i_c. Darcy (quasi-steady) fluid, so the
     seepage force is there from the first step. Settling with local damping 0.7 at i = 0
     (buoyancy only), then loading with no local damping.
+
+    ``water_cells`` clear-water cells above the bed (the cell gradient is each face's
+    half-cell gradient, so the soil cell reads -p_in / H with them too); without the
+    pressure-gradient force the returned i_c is the variant's (G_s - 1)(1 - n) / n.
     """
     height = HEAVE_LAYERS * HEAVE_D
-    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=height, headroom=0.0,
-                     n_lateral=1)  # fmt: skip
+    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=height,
+                     headroom=water_cells * height, n_lateral=1)  # fmt: skip
+    assert grid.nz == 1 + water_cells
     x = _column_lattice(HEAVE_R, height, HEAVE_D, gap=0.01, triangular=True)
     state = ParticleState.from_arrays(x, 0.5 * HEAVE_D, RHO_S, friction=0.5)
     walls = WallSet.container(2 * HEAVE_R, friction=0.0)
     engine = DEMEngine(state, walls, LinearContactModel(effective_modulus=1e7), dt=HEAVE_DT,
                        local_damping=0.7)  # fmt: skip
     solver = PorousFlowSolver(grid, mode="darcy")
-    model = CoupledModel(engine, grid, solver, interval=HEAVE_INTERVAL, gradient=0.0)
+    model = CoupledModel(engine, grid, solver, interval=HEAVE_INTERVAL, gradient=0.0,
+                         pressure_gradient_force=pressure_gradient_force)  # fmt: skip
     model.advance(HEAVE_SETTLE_S)
     porosity = 1.0 - state.volume.sum() / (grid.container_area * height)
     i_c = (RHO_S / RHO_F - 1.0) * (1.0 - porosity)
+    if not pressure_gradient_force:
+        i_c /= porosity  # drag alone carries n i rho_f g per unit volume
     assert model.porosity[0, 0, 0] == pytest.approx(porosity, rel=1e-12)
     top = state.x[:, 2] > height - HEAVE_D
     z_top0 = state.x[top, 2].mean()
@@ -274,6 +282,108 @@ def test_terzaghi_heave_at_critical_gradient(ratio):
         assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE  # elastic rebound only
     else:
         assert rise > HEAVE_RISE
+
+
+@pytest.mark.parametrize("ratio", [1.0 - HEAVE_TOL, 1.0 + HEAVE_TOL])
+def test_terzaghi_heave_with_clear_water_above(ratio):
+    """The same bed under a clear-water cell: heave at i_c +- 10 % (with the old cell
+    gradient, the mean of the face differences, the soil cell read 0.75 p_in / H and the
+    bed still sat at 1.1 i_c)."""
+    i_c, rise = _heave_run(ratio, water_cells=1)
+    if ratio < 1.0:
+        assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE
+    else:
+        assert rise > HEAVE_RISE
+
+
+@pytest.mark.parametrize("ratio", [1.0 - HEAVE_TOL, 1.0 + HEAVE_TOL])
+def test_heave_without_pressure_gradient_force(ratio):
+    """coupling.pressure_gradient_force = false (the seed-comparison variant): grains feel
+    drag and buoyancy only, the drag of a fixed bed is n i rho_f g per unit volume, and the
+    bed heaves at (G_s - 1)(1 - n) / n +- 10 %, 1 / n = 1.6 x Terzaghi's here; at
+    0.9 x that it is 1.47 x Terzaghi's gradient and stays put."""
+    i_c_variant, rise = _heave_run(ratio, pressure_gradient_force=False)
+    assert 0.4 / 0.7 < i_c_variant < 1.2 / 0.5
+    if ratio < 1.0:
+        assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE
+    else:
+        assert rise > HEAVE_RISE
+
+
+# ----------------------------------------------------------------------------- interface cell
+#: Picard convergence of the grains' beta over the exchanges of the fixed bed: measured
+#: 6e-10 after 90 exchanges, 4e-12 after 110 (1.2e-5 after 50)
+UPLIFT_TOL = 1e-8
+UPLIFT_EXCHANGES = 100
+#: the old cell gradient (mean of the face differences) lost 3.5 % of the uplift here
+OLD_UPLIFT_SHORTFALL = 0.02
+
+
+def _interface_bed(pressure_gradient_force=True):
+    """Fixed uniform bed of 12 layers of 2.5 mm grains (30 mm) in 20 mm cells, 10 mm of
+    water above: the bed top lies in the middle of the second cell. Darcy fluid, i = 1."""
+    height = 12 * HEAVE_D
+    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=0.02, headroom=0.01, n_lateral=1)
+    assert grid.nz == 2
+    x = _column_lattice(HEAVE_R, height, HEAVE_D, gap=0.01, triangular=True)
+    state = ParticleState.from_arrays(x, 0.5 * HEAVE_D, RHO_S, fixed=1)
+    engine = DEMEngine(state, WallSet(), dt=2e-5, force_timestep=True)
+    solver = PorousFlowSolver(grid, mode="darcy")
+    model = CoupledModel(engine, grid, solver, interval=1, gradient=1.0,
+                         pressure_gradient_force=pressure_gradient_force)  # fmt: skip
+    model.advance(n_exchanges=UPLIFT_EXCHANGES)
+    return model
+
+
+def _seepage_force(model):
+    """Vertical fluid force on the grains less their buoyancy [N]: drag + pressure gradient."""
+    eng = model.engine
+    buoyancy = -RHO_F * model.state.volume[:, None] * eng.gravity[None, :]
+    return float((eng.drag + eng.f_ext - buoyancy)[:, 2].sum())
+
+
+def test_bed_top_inside_a_cell_takes_the_whole_uplift():
+    """1-D fixed bed whose top lies inside a cell: each cell's gradient is its own Darcy
+    gradient -(beta_c / n_c^2) U, and the fluid's momentum balance of the column then gives
+    the grains drag + pressure-gradient force = p_in A, all the head lost across the bed.
+
+    The mixed cell holds grains at its homogenised porosity (0.81 against the bed's 0.61);
+    their drag and the fluid's resistance there are the mixed cell's, so its own Darcy
+    gradient (not the packed soil's) is what balances them (docs/fluid.md section 2.5). The
+    old cell gradient, the mean of the two face differences, under-reads the soil cell and
+    over-reads the mixed one, and loses 3.5 % of the uplift: the denser soil cell holds more
+    solid per unit of the gradient it under-reads."""
+    model = _interface_bed()
+    grid, f = model.grid, model.fields
+    p_in = model.last.inlet_pressure
+    n_c, beta_c = model.porosity[0, 0], model.cell_beta[0, 0]
+    assert 0.5 < n_c[0] < 0.7 and n_c[1] > n_c[0] + 0.1  # a soil cell (n = 0.615) and a mixed cell
+    u = f.superficial_velocity[0, 0, :, 2]
+    expected = -beta_c / n_c**2 * u
+    np.testing.assert_allclose(f.pressure_gradient[0, 0, :, 2], expected, rtol=1e-10)
+    uplift = p_in * grid.container_area
+    assert _seepage_force(model) == pytest.approx(uplift, rel=UPLIFT_TOL)
+    # the whole p_in falls across the two cells, both with grains
+    assert np.sum(-f.pressure_gradient[0, 0, :, 2] * grid.inside_volume[0, 0]) == pytest.approx(
+        uplift, rel=UPLIFT_TOL)
+    # the old method: mean of the two face differences, from the same pressures
+    p = np.concatenate([[p_in], f.pressure[0, 0], [0.0]])
+    d = np.array([0.5, 1.0, 0.5]) * grid.cell_size
+    face = np.diff(p) / d
+    old = 0.5 * (face[:-1] + face[1:])
+    solid = np.array([scatter_to_cells(model.weights, model.state.volume)[0, 0, k] for k in range(2)])
+    old_uplift = float(np.sum(-old * solid)) + float(model.engine.drag[:, 2].sum())
+    assert old_uplift < (1.0 - OLD_UPLIFT_SHORTFALL) * uplift
+
+
+def test_bed_top_inside_a_cell_without_pressure_gradient_force():
+    """The same bed with the variant: the grains take the drag alone, sum_c n_c (-grad p'_c) V_c,
+    i.e. n i rho_f g per unit volume where the bed is uniform."""
+    model = _interface_bed(pressure_gradient_force=False)
+    f, grid = model.fields, model.grid
+    drag_expected = float(np.sum(model.porosity[0, 0] * -f.pressure_gradient[0, 0, :, 2] * grid.inside_volume[0, 0]))
+    assert _seepage_force(model) == pytest.approx(drag_expected, rel=UPLIFT_TOL)
+    assert _seepage_force(model) < 0.8 * model.last.inlet_pressure * grid.container_area
 
 
 # ----------------------------------------------------------------------------- balance

@@ -24,7 +24,8 @@ performs one exchange at the current time *t*:
        \mathbf f_{static} = -V_i \nabla p' - \rho_f V_i \mathbf g
 
    (pressure-gradient force plus buoyancy; ``p'`` excludes hydrostatics so buoyancy is
-   counted exactly once). Until the next exchange these are frozen and the DEM kernel
+   counted exactly once; with ``pressure_gradient_force=False``, the seed-comparison
+   variant, buoyancy ``-rho_f V_i g`` alone). Until the next exchange these are frozen and the DEM kernel
    re-evaluates the drag (the registered law ``drag``, Di Felice by default) every step
    from the grain's current velocity.
 
@@ -305,6 +306,12 @@ class CoupledModel:
     porosity_filter_time : float, optional
         Time constant [s] of the first-order low-pass filter on the porosity the fluid sees
         (default :data:`DEFAULT_POROSITY_FILTER_TIME_S`; 0: no filter).
+    pressure_gradient_force : bool
+        ``True`` (default, SPEC section 4): a grain feels ``-V grad p'`` besides drag and
+        buoyancy. ``False``, the seed-comparison variant: drag and buoyancy ``-rho_f V g``
+        only; the fluid's equation is unchanged (its exchange term stays the drag's
+        reaction), so a fixed bed takes ``n i rho_f g`` per unit volume and heaves at
+        ``(G_s - 1)(1 - n) / n`` (docs/fluid.md section 7.5).
 
     Notes
     -----
@@ -325,6 +332,7 @@ class CoupledModel:
         drag: str = "di_felice",
         porosity_rate: str = "implicit",
         porosity_filter_time: float | None = None,
+        pressure_gradient_force: bool = True,
     ) -> None:
         if porosity_rate not in POROSITY_RATES:
             raise ValueError(f"porosity_rate must be one of {POROSITY_RATES}, got {porosity_rate!r}")
@@ -335,6 +343,9 @@ class CoupledModel:
             raise ValueError(f"interval = {interval!r}; must be >= 1 DEM step")
         if solver is not None and solver.grid is not grid:
             raise ValueError("solver must be built on the same grid")
+        if not isinstance(pressure_gradient_force, (bool, np.bool_)):
+            raise ValueError(f"pressure_gradient_force = {pressure_gradient_force!r}; must be True or False")
+        self.pressure_gradient_force = bool(pressure_gradient_force)
         self.engine = engine
         self.grid = grid
         self.solver = solver if solver is not None else PorousFlowSolver(grid)
@@ -525,7 +536,7 @@ class CoupledModel:
             solid_response = SOLID_RESPONSE_FRACTION * self.fluid_dt / rho_s
         f = self.solver.step(
             self.fluid_dt, porosity=fluid_n, beta=beta_c, grain_velocity=vbar_c, inlet_pressure=p_in,
-            solid_response=solid_response,
+            solid_response=solid_response, pressure_gradient_force=self.pressure_gradient_force,
         )
         self.timers.fluid += _time.perf_counter() - t_fluid
 
@@ -541,7 +552,10 @@ class CoupledModel:
         u_g = at_grains[:, 0:3]
         gradp_g = at_grains[:, 3:6]
         n_g = at_grains[:, 6]
-        static = -volume[:, None] * (gradp_g + rho * eng.gravity[None, :])
+        if self.pressure_gradient_force:
+            static = -volume[:, None] * (gradp_g + rho * eng.gravity[None, :])
+        else:  # the seed-comparison variant: buoyancy only
+            static = -volume[:, None] * (rho * eng.gravity[None, :])
         eng.set_fluid(u_g, n_g, static, density=rho, viscosity=mu, drag=self.drag)
         self.timers.mapping += _time.perf_counter() - t_map
 
@@ -607,7 +621,8 @@ class CoupledModel:
         """The engine's, the fluid solver's and the exchange loop's own state (counters,
         the filtered porosity the fluid saw, the erosion record)."""
         own = {"n_exchanges": self.n_exchanges, "clamp_count": self.clamp_count,
-               "clamp_exchanges": self.clamp_exchanges, "eroded": self.eroded.checkpoint_state()}
+               "clamp_exchanges": self.clamp_exchanges, "eroded": self.eroded.checkpoint_state(),
+               "pressure_gradient_force": self.pressure_gradient_force}
         if self._fluid_porosity is not None:
             own["fluid_porosity"] = self._fluid_porosity
         return {"engine": self.engine.checkpoint_state(), "fluid": self.solver.checkpoint_state(),
@@ -619,9 +634,13 @@ class CoupledModel:
         The grain-cell weights are rebuilt at the next exchange (the last exchange's
         fields are not kept: a resumed run starts with an exchange).
         """
+        own = saved["coupling"]
+        saved_pgf = bool(own.get("pressure_gradient_force", True))  # older checkpoints: the default
+        if saved_pgf != self.pressure_gradient_force:
+            raise ValueError(f"written with coupling.pressure_gradient_force = {str(saved_pgf).lower()}, "
+                             f"this run has {str(self.pressure_gradient_force).lower()}")
         self.engine.restore_state(saved["engine"])
         self.solver.restore_state(saved["fluid"])
-        own = saved["coupling"]
         self.fluid_porosity = own.get("fluid_porosity")
         self.n_exchanges = int(own["n_exchanges"])
         self.clamp_count = int(own["clamp_count"])

@@ -114,7 +114,8 @@ def build_model(scenario: Scenario, specimen):
                          gradient=GradientSchedule.from_config(sc.loading.gradient),
                          method=sc.fluid.porosity_method, drag=sc.coupling.drag,
                          porosity_rate=sc.coupling.porosity_rate,
-                         porosity_filter_time=sc.coupling.porosity_filter_time)
+                         porosity_filter_time=sc.coupling.porosity_filter_time,
+                         pressure_gradient_force=sc.coupling.pressure_gradient_force)
     return model, geometry
 
 
