@@ -1,0 +1,257 @@
+"""The seed-reproduction study (issue 14 item 3): the test model under the seed's ramp.
+
+Every variant is a preparation (``sample.preparation``: "settled", "confined") x a force model
+(``coupling.pressure_gradient_force``: true, the SPEC's; false, drag and buoyancy only). Each
+runs the test model (examples/test-model-i4.toml's sample, DEM and fluid) under the seed's ramp,
+i = 1, 2, ... 8 for 0.1 s each, with the automatic DEM step. The scenarios are written to
+``benchmarks/seed_reproduction/`` (committed); the runs go to ``runs/seed-reproduction/``
+(one folder each, checkpointed every 10 ms). A second call resumes what is unfinished and
+skips what is done, so the study can span sessions; ``--only`` picks variants, ``--report``
+only rewrites docs/seed-reproduction.md from the runs there are.
+
+usage: python benchmarks/seed_reproduction.py [--only settled-pgf ...] [--threads 2] [--report]
+                                              [--duration 0.8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = ROOT / "examples" / "test-model-i4.toml"
+SCENARIOS = ROOT / "benchmarks" / "seed_reproduction"
+RUNS = ROOT / "runs" / "seed-reproduction"
+SPECIMENS = RUNS / "specimens"
+DOC = ROOT / "docs" / "seed-reproduction.md"
+
+PREPARATIONS = ("settled", "confined")
+#: force model -> coupling.pressure_gradient_force
+FORCE_MODELS = {"pgf": True, "drag-only": False}
+#: the seed's ramp: i = 1, 2, ... 8, 0.1 s each (SPEC section 9)
+RAMP = {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1}
+RAMP_DURATION_S = 0.8
+#: what the seed reports (SPEC section 9 and issue 14)
+SEED = {"initiation_gradient": 2.0, "skeleton_deformation_gradient": 4.0, "grains_test_model": 4609,
+        "grains_prototype": 41031}
+
+
+def variants(only=None) -> list[tuple[str, str, bool]]:
+    out = [(f"{p}-{f}", p, pgf) for p in PREPARATIONS for f, pgf in FORCE_MODELS.items()]
+    return [v for v in out if not only or v[0] in only]
+
+
+def scenario_doc(preparation: str, pgf: bool, duration: float) -> dict:
+    """The study's scenario of one variant, from the test model's."""
+    import tomllib
+
+    doc = tomllib.loads(BASE.read_text())
+    doc["name"] = f"test model, seed ramp i = 1..8, {preparation}, pressure_gradient_force = {str(pgf).lower()}"
+    doc["sample"].pop("file", None)
+    doc["sample"]["preparation"] = preparation
+    doc["dem"]["timestep"] = "auto"
+    doc["dem"].pop("threads", None)
+    doc["fluid"].pop("timestep", None)
+    doc["fluid"]["timestep"] = 2e-5
+    doc["coupling"] = {k: v for k, v in doc.get("coupling", {}).items() if k != "interval"}
+    doc["coupling"]["pressure_gradient_force"] = pgf
+    doc["loading"] = {"gradient": dict(RAMP), "duration": duration}
+    doc["output"] = {"interval": 1e-3, "snapshot_interval": 0.05, "checkpoint_interval": 1e-2}
+    return doc
+
+
+def write_scenarios(duration: float) -> dict[str, Path]:
+    from erodem.config.toml import dumps
+
+    SCENARIOS.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, prep, pgf in variants():
+        path = SCENARIOS / f"{name}.toml"
+        if not path.exists():  # written once: a resumed study keeps its scenarios
+            path.write_text("# issue 14 item 3: written by benchmarks/seed_reproduction.py; run it there.\n"
+                            + dumps(scenario_doc(prep, pgf, duration)))
+        paths[name] = path
+    return paths
+
+
+def specimen_for(preparation: str, scenario_path: Path, threads: int) -> Path:
+    """One packed specimen per preparation, shared by its two force models."""
+    from erodem.config.scenario import load_scenario
+    from erodem.simulation.build import obtain_specimen
+
+    folder = SPECIMENS / preparation
+    if not (folder / "specimen.h5").exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        print(f"packing the {preparation} specimen ...", flush=True)
+        obtain_specimen(load_scenario(scenario_path), folder, scenario_path.parent)
+        print(f"packed the {preparation} specimen in {time.perf_counter() - t0:.0f} s", flush=True)
+    return folder / "specimen.h5"
+
+
+def run_variant(name: str, scenario_path: Path, specimen: Path) -> dict | None:
+    """Run (or resume) one variant; its summary, or None if it stopped."""
+    import shutil
+
+    from erodem.config.scenario import load_scenario
+    from erodem.simulation import Simulation
+    from erodem.simulation.errors import RunError
+
+    run_dir = RUNS / name
+    summary = run_dir / "summary.json"
+    if summary.exists() and json.loads(summary.read_text()).get("status") == "completed":
+        print(f"{name}: done", flush=True)
+        return json.loads(summary.read_text())
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not (run_dir / "specimen.h5").exists():
+        shutil.copyfile(specimen, run_dir / "specimen.h5")
+    resume = (run_dir / "checkpoint.h5").exists()
+    print(f"{name}: {'resuming' if resume else 'starting'}", flush=True)
+    sim = Simulation(load_scenario(scenario_path), run_dir, scenario_text=scenario_path.read_text())
+    try:
+        result = sim.run(resume=resume, progress=False)
+        sim.report()
+        return result
+    except RunError as err:
+        print(f"{name}: stopped: {err}", flush=True)
+        return None
+
+
+# ------------------------------------------------------------------ the report
+def _series(run_dir: Path) -> dict[str, list[float]]:
+    with open(run_dir / "timeseries.csv") as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) if r[k] not in ("", None) else float("nan") for r in rows] for k in rows[0]}
+
+
+def _at_step_ends(series: dict, period: float, n_steps: int) -> list[int]:
+    """Row index of the last row of each gradient step."""
+    t = series["time"]
+    out = []
+    for k in range(1, n_steps + 1):
+        end = k * period
+        idx = [i for i, ti in enumerate(t) if ti <= end + 1e-9]
+        if not idx or t[idx[-1]] < (k - 1) * period + 1e-9:
+            break
+        out.append(idx[-1])
+    return out
+
+
+def variant_section(name: str) -> str:
+    run_dir = RUNS / name
+    if not (run_dir / "timeseries.csv").exists():
+        return f"### {name}\n\nNot run yet.\n"
+    s = _series(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    ends = _at_step_ends(s, RAMP["period"], 8)
+    stages = {round(st["gradient"], 9): st["stage"] for st in summary.get("stages", [])}
+    lines = [f"### {name}", ""]
+    status = summary.get("status", "running or interrupted (resume with the script)")
+    lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {RAMP_DURATION_S} s; "
+                 f"grains {int(s['n_grains'][0])} at the start.")
+    if summary:
+        crit = summary.get("critical_gradients") or {}
+        ini = crit.get("initiation", {}).get("description", summary.get("initiation_gradient"))
+        ske = crit.get("skeleton_deformation", {}).get("description", summary.get("skeleton_deformation_gradient"))
+        lines.append(f"Initiation gradient: **{ini}**; skeleton-deformation gradient: **{ske}** "
+                     f"(seed: {SEED['initiation_gradient']:g} / {SEED['skeleton_deformation_gradient']:g}).")
+        step = summary.get("dem_timestep", {})
+        if step:
+            lines.append(f"DEM step: {json.dumps(step)}; DEM steps {summary.get('dem_steps')}, wall "
+                         f"{summary.get('wall_time_s', 0) / 60:.1f} min.")
+    lines += ["", "| i | stage | mass loss % (total / fines / coarse) | porosity regions 1 / 2 / 3 | mean porosity |"
+              " outlet velocity [m/s] | fastest tracked coarse / fine [m/s] |", "|---|---|---|---|---|---|---|"]
+    coarse = [k for k in s if k.startswith("speed_C")]
+    fine = [k for k in s if k.startswith("speed_F")]
+    for k, i in enumerate(ends):
+        g = s["gradient"][i]
+        lo = ends[k - 1] + 1 if k else 0
+        vc = max((max(s[c][lo:i + 1]) for c in coarse), default=float("nan"))
+        vf = max((max(s[c][lo:i + 1]) for c in fine), default=float("nan"))
+        lines.append(
+            f"| {g:g} | {stages.get(round(g, 9), '-')} | {s['mass_loss_percent'][i]:.3g} / "
+            f"{s['mass_loss_fine_percent'][i]:.3g} / {s['mass_loss_coarse_percent'][i]:.3g} | "
+            f"{s['porosity_region_1'][i]:.3f} / {s['porosity_region_2'][i]:.3f} / {s['porosity_region_3'][i]:.3f} | "
+            f"{s['porosity_mean'][i]:.3f} | {s['outlet_velocity'][i]:.3g} | {vc:.3g} / {vf:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def grain_counts() -> str:
+    """The grain counts of the SPEC's sizes against the seed's, and the fines size, fines mass
+    fraction or porosity that would give the seed's counts (the coarse count held)."""
+    import math
+
+    rows = ["| specimen | container | n | grains from the SPEC's sizes (coarse + fines) | seed | "
+            "fines diameter for the seed's count | fines mass fraction for it | porosity for it |",
+            "|---|---|---|---|---|---|---|---|"]
+    for label, d, h, n, seed in (("test model", 0.020, 0.040, 0.35, SEED["grains_test_model"]),
+                                 ("prototype", 0.040, 0.080, 0.30, SEED["grains_prototype"])):
+        solid = (1.0 - n) * math.pi * (d / 2) ** 2 * h
+        v = lambda dia: math.pi / 6.0 * dia**3  # noqa: E731
+        coarse, fines = 0.8 * solid / v(7.5e-3), 0.2 * solid / v(0.75e-3)
+        seed_fines = seed - coarse
+        d_f = 0.75e-3 * (fines / seed_fines) ** (1.0 / 3.0)
+        # fines fraction f with the same solid volume: coarse count (1-f)/0.8 x, fines f/0.2 x
+        f = _fines_fraction(seed, solid, v(7.5e-3), v(0.75e-3))
+        n_seed = 1.0 - (1.0 - n) * seed / (coarse + fines)
+        rows.append(f"| {label} | Ø {d * 1e3:g} x {h * 1e3:g} mm | {n:g} | {coarse + fines:.0f} "
+                    f"({coarse:.0f} + {fines:.0f}) | {seed} | {d_f * 1e3:.3f} mm | {f:.3f} | {n_seed:.3f} |")
+    return "\n".join(rows) + "\n"
+
+
+def _fines_fraction(total: int, solid: float, v_coarse: float, v_fine: float) -> float:
+    """Fines mass fraction f giving ``total`` grains in ``solid`` m3: (1-f) solid / v_c + f solid / v_f."""
+    return (total - solid / v_coarse) / (solid / v_fine - solid / v_coarse)
+
+
+def write_report(reading: str = "") -> Path:
+    parts = [
+        "# Seed reproduction: the test model under the seed's ramp",
+        "",
+        "Written by `python benchmarks/seed_reproduction.py` (issue 14 item 3). Each variant is a "
+        "preparation (`sample.preparation`) x a force model (`coupling.pressure_gradient_force`); "
+        "the test model (Ø 20 mm x 40 mm, 7.5 / 0.75 mm, 4:1 by mass, target n = 0.35) under i = 1, "
+        "2, ... 8 for 0.1 s each, automatic DEM step. The seed reports initiation at 2.0, skeleton "
+        "deformation at 4.0, under 1 % lost at i = 1, a ~4 % plateau at i = 2-3, region 1 changing "
+        "first, region 3 tending to 1.0 and the top coarse grains moving first.",
+        "",
+    ]
+    if reading:
+        parts += ["## Reading", "", reading, ""]
+    parts += ["## Grain counts", "",
+              "The SPEC's sizes at the SPEC's porosities give more grains than the seed reports. The "
+              "last three columns are what would give the seed's count, each alone:", "", grain_counts()]
+    parts += ["## Variants", ""] + [variant_section(name) for name, _, _ in variants()]
+    DOC.write_text("\n".join(parts))
+    return DOC
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", help="variant names (default: all four)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=RAMP_DURATION_S,
+                    help="simulated seconds (default the whole ramp, 0.8 s)")
+    ap.add_argument("--report", action="store_true", help="only rewrite docs/seed-reproduction.md")
+    args = ap.parse_args(argv)
+    if not args.report:
+        import numba
+
+        numba.set_num_threads(args.threads)
+        paths = write_scenarios(args.duration)
+        for name, prep, _ in variants(args.only):
+            specimen = specimen_for(prep, paths[name], args.threads)
+            run_variant(name, paths[name], specimen)
+    print(f"wrote {write_report()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
