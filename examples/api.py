@@ -65,7 +65,7 @@ print(specimen.report.table())
 # 3. Run the seepage test on it.
 sim = Simulation(scenario, OUT / "run", scenario_text=TEXT, specimen=specimen)
 summary = sim.run(progress=not SMOKE)
-print(f"initiation gradient {summary['initiation_gradient']}, "
+print(f"initiation gradient {summary['initiation']['text']}, "
       f"final mass loss {summary['final_mass_loss_percent']:.3g} %")
 
 # 4. Read the series (SI units, docs/outputs.md) and plot it.

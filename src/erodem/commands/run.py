@@ -28,7 +28,5 @@ def run(args) -> int:
         print(f"erodem run: {err}", file=sys.stderr)
         return 2
     print(f"run finished in {summary['wall_time_s']:.1f} s: mass loss {summary['final_mass_loss_percent']:.3g} %, "
-          f"{summary['grains_eroded']} grains eroded; initiation gradient "
-          f"{summary['initiation_gradient']}, skeleton-deformation gradient "
-          f"{summary['skeleton_deformation_gradient']}. Outputs in {args.output}/")
+          f"{summary['grains_eroded']} grains eroded; {summary['conclusion']}. Outputs in {args.output}/")
     return 0

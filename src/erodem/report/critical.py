@@ -8,13 +8,22 @@ All thresholds are explicit fields of :class:`StageThresholds`.
   the fine loss of the first step (surface grains) by ``fines_rise`` percentage
   points, or the mean fine speed exceeds ``fine_speed`` [m/s].
 - **skeleton-deformation (critical) gradient**: the lowest gradient at which the
-  coarse skeleton moves (mean tracked coarse speed above ``coarse_speed``) or the
+  coarse skeleton moves (mean tracked coarse speed above ``coarse_speed``), the
   outlet velocity departs from the linear Darcy trend by more than ``darcy_departure``
-  (relative), the trend being fitted through the origin on the first steps.
+  (relative), the trend being fitted through the origin on the first steps, or the bed
+  expands (mean porosity up by more than ``expansion_porosity``).
 - **stage per step** (first that applies, in order of severity): overall heave (mean
   porosity increase > ``heave_porosity``), volume expansion (> ``expansion_porosity``),
   skeleton loosening (coarse moving), fine-particle loss (fines migrating),
   consolidation (porosity decreasing or unchanged).
+
+A gradient step only brackets a critical gradient: if the event first shows at step k > 0,
+the critical gradient lies between the last step without it, ``g[k-1]``, and the first
+with it, ``g[k]`` (reported as ``g[k]``, the SPEC's "lowest applied gradient at which",
+with that bracket). If it shows at the first step it lies at or below ``g[0]`` and the run
+does not resolve it; if it never shows it is above the last gradient (not reached). So a
+run at one gradient resolves neither, and a specimen that heaves at the first step is
+reported as that (:func:`conclude`), not as two equal gradients.
 """
 
 from __future__ import annotations
@@ -50,13 +59,137 @@ class StepSummary:
     stage: str
 
 
+#: How a critical gradient came out of a run (:class:`CriticalGradient`).
+RESOLVED = "resolved"  # first seen at a step after the first: bracketed by the ramp
+BELOW_FIRST_STEP = "below_first_step"  # already at the first gradient: <= it, not resolved
+NOT_REACHED = "not_reached"  # never seen: above the last gradient
+CRITICAL_STATUSES = (RESOLVED, BELOW_FIRST_STEP, NOT_REACHED)
+
+
+@dataclass(frozen=True)
+class CriticalGradient:
+    """One critical gradient as a run determines it.
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`CRITICAL_STATUSES`.
+    gradient : float or None
+        The first applied gradient [-] at which the event shows, where the run resolves it
+        (``status == "resolved"``); ``None`` otherwise.
+    last_without : float or None
+        Gradient [-] of the step before the first with the event (the bracket's low end);
+        for ``"not_reached"`` the last gradient applied; ``None`` when no step was without.
+    first_with : float or None
+        Gradient [-] of the first step with the event (the bracket's high end; for
+        ``"below_first_step"`` the upper bound); ``None`` when not reached.
+    """
+
+    status: str
+    gradient: float | None
+    last_without: float | None
+    first_with: float | None
+
+    @classmethod
+    def from_steps(cls, gradients: list[float], first: int | None) -> "CriticalGradient":
+        """From the step gradients and the index of the first step with the event (or None)."""
+        if first is None:
+            return cls(NOT_REACHED, None, gradients[-1] if gradients else None, None)
+        if first == 0:
+            return cls(BELOW_FIRST_STEP, None, None, gradients[0])
+        return cls(RESOLVED, gradients[first], gradients[first - 1], gradients[first])
+
+    def describe(self) -> str:
+        """How an engineer reads it: ``2 (bracket: 1 without, 2 with)``, ``not resolved:
+        below the first step (already at i = 4)``, ``not reached (up to i = 8)``."""
+        if self.status == RESOLVED:
+            return f"{self.gradient:g} (bracket: {self.last_without:g} without, {self.first_with:g} with)"
+        if self.status == BELOW_FIRST_STEP:
+            return f"not resolved: below the first step (already at i = {self.first_with:g})"
+        return "not reached" + (f" (up to i = {self.last_without:g})" if self.last_without is not None else "")
+
+    def as_dict(self) -> dict:
+        """The fields and :meth:`describe` as ``text`` (for summary.json)."""
+        return {"status": self.status, "gradient": self.gradient, "last_without": self.last_without,
+                "first_with": self.first_with, "text": self.describe()}
+
+
+@dataclass(frozen=True)
+class Conclusion:
+    """What a run concludes: the stage per step, the two critical gradients, a headline.
+
+    Attributes
+    ----------
+    steps : list of StepSummary
+        One per gradient step, in the order applied.
+    initiation, skeleton_deformation : CriticalGradient
+        The initiation and the skeleton-deformation (critical) gradient.
+    headline : str
+        One sentence: ``heave at the first step (i = 4); initiation not resolved``, or the two
+        gradients as :meth:`CriticalGradient.describe` writes them.
+    """
+
+    steps: list
+    initiation: CriticalGradient
+    skeleton_deformation: CriticalGradient
+    headline: str
+
+    def summary_fields(self) -> dict:
+        """The summary.json fields: ``initiation_gradient`` and ``skeleton_deformation_gradient``
+        (numbers where resolved, else null), ``initiation`` and ``skeleton_deformation``
+        (:meth:`CriticalGradient.as_dict`), ``conclusion`` (the headline) and ``stages``."""
+        return {
+            "initiation_gradient": self.initiation.gradient,
+            "skeleton_deformation_gradient": self.skeleton_deformation.gradient,
+            "initiation": self.initiation.as_dict(),
+            "skeleton_deformation": self.skeleton_deformation.as_dict(),
+            "conclusion": self.headline,
+            "stages": [{"gradient": st.gradient, "stage": st.stage, "fine_loss_percent": st.fine_loss_percent}
+                       for st in self.steps],
+        }
+
+
+def conclude(series: dict[str, np.ndarray], th: StageThresholds = StageThresholds()) -> Conclusion:
+    """Classify the steps (:func:`summarise_steps`) and state the critical gradients.
+
+    A specimen whose first step is already "overall heave" is reported as heaving at the
+    first step, both gradients at or below it: the whole bed moves, so no migration of the
+    fines through a standing skeleton can be told apart.
+    """
+    steps, first_migrating, first_skeleton = _classify(series, th)
+    gradients = [st.gradient for st in steps]
+    if not steps:
+        none = CriticalGradient(NOT_REACHED, None, None, None)
+        return Conclusion([], none, none, "no rows: nothing to conclude")
+    if steps[0].stage == "overall heave":
+        below = CriticalGradient.from_steps(gradients, 0)
+        return Conclusion(steps, below, below,
+                          f"heave at the first step (i = {gradients[0]:g}); initiation not resolved")
+    ini = CriticalGradient.from_steps(gradients, first_migrating)
+    ske = CriticalGradient.from_steps(gradients, first_skeleton)
+    headline = (f"initiation gradient {ini.describe()}; "
+                f"skeleton-deformation gradient {ske.describe()}")
+    if ini.status == RESOLVED and first_migrating == first_skeleton:
+        headline += "; both in the same step: the ramp does not separate them"
+    if len(steps) == 1:
+        headline += f" (one gradient, i = {gradients[0]:g}: a critical gradient is below it or not reached)"
+    return Conclusion(steps, ini, ske, headline)
+
+
 def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageThresholds()):
     """Group the rows by applied gradient and classify each group.
 
     ``series`` needs ``gradient``, ``mass_loss_fine_percent``, ``outlet_velocity``,
     ``porosity_mean`` and the speed columns ``speed_C*``, ``speed_F*`` (NaN allowed).
-    Returns (steps, initiation_gradient or None, critical_gradient or None).
+    Returns (steps, initiation_gradient, critical_gradient), each gradient where the run
+    resolves it (:func:`conclude`), else ``None``.
     """
+    c = conclude(series, th)
+    return c.steps, c.initiation.gradient, c.skeleton_deformation.gradient
+
+
+def _classify(series, th):
+    """(steps, index of the first step with fines migrating, ... with the skeleton moving)."""
     g = np.asarray(series["gradient"], float)
     if g.size == 0:
         return [], None, None
@@ -89,7 +222,8 @@ def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageTh
         dpor = float(por[grp[-1]] - por[0])
         migrating = (loss - first_step_loss > th.fines_rise and len(steps) > 0) or fspeed > th.fine_speed
         darcy_off = v_darcy > 0 and abs(v_end - v_darcy) / v_darcy > th.darcy_departure
-        skeleton = cspeed > th.coarse_speed or darcy_off
+        # a bed that expands has a moving skeleton, whatever the tracked grains show
+        skeleton = cspeed > th.coarse_speed or darcy_off or dpor > th.expansion_porosity
         if dpor > th.heave_porosity:
             stage = "overall heave"
         elif dpor > th.expansion_porosity:
@@ -101,9 +235,9 @@ def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageTh
         else:
             stage = "consolidation"
         if migrating and initiation is None:
-            initiation = gi
+            initiation = len(steps)
         if skeleton and critical is None:
-            critical = gi
+            critical = len(steps)
         steps.append(StepSummary(gi, loss, fspeed, cspeed, v_end, v_darcy, dpor, stage))
     return steps, initiation, critical
 

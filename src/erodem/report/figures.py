@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from erodem.io.outputs import read_series
-from erodem.report.critical import StageThresholds, summarise_steps, thresholds_dict
+from erodem.report.critical import StageThresholds, conclude, summarise_steps, thresholds_dict
 
 FIGURES = {
     "porosity": (["porosity_region_1", "porosity_region_2", "porosity_region_3", "porosity_mean",
@@ -79,7 +79,8 @@ def write_report(run_dir: str | Path) -> Path:
 
 def _markdown(run_dir: Path, series, figures) -> str:
     th = StageThresholds()
-    steps, initiation, critical = summarise_steps(series, th)
+    conclusion = conclude(series, th)
+    steps = conclusion.steps
     summary = {}
     if (run_dir / "summary.json").exists():
         summary = json.loads((run_dir / "summary.json").read_text())
@@ -87,9 +88,9 @@ def _markdown(run_dir: Path, series, figures) -> str:
     lines += [f"- status: {summary.get('status', 'unknown')}",
               f"- simulated time: {series['time'][-1]:.4g} s, final mass loss "
               f"{series['mass_loss_percent'][-1]:.3g} % (fines {series['mass_loss_fine_percent'][-1]:.3g} %)",
-              f"- **initiation gradient**: {initiation if initiation is not None else 'not reached'}",
-              f"- **skeleton-deformation (critical) gradient**: "
-              f"{critical if critical is not None else 'not reached'}", ""]
+              f"- **initiation gradient**: {conclusion.initiation.describe()}",
+              f"- **skeleton-deformation (critical) gradient**: {conclusion.skeleton_deformation.describe()}",
+              f"- conclusion: {conclusion.headline}", ""]
     lines += ["## Stage per gradient step", "",
               "| gradient | stage | fine loss in step [%] | mean fine speed [m/s] | mean coarse speed [m/s] "
               "| outlet velocity [m/s] | Darcy trend [m/s] | porosity change |",
@@ -102,8 +103,12 @@ def _markdown(run_dir: Path, series, figures) -> str:
               "Rows are grouped by applied gradient. Fines migrate when the fine mass lost within a step "
               "exceeds the first step's (surface-grain) loss by `fines_rise` points, or the tracked fines' "
               "mean speed exceeds `fine_speed`. The skeleton deforms when the tracked coarse grains' mean "
-              "speed exceeds `coarse_speed` or the outlet velocity departs from the Darcy line (fitted through "
-              "the origin on the first `darcy_fit_steps` steps) by more than `darcy_departure`. Thresholds:", "",
+              "speed exceeds `coarse_speed`, the outlet velocity departs from the Darcy line (fitted through "
+              "the origin on the first `darcy_fit_steps` steps) by more than `darcy_departure`, or the mean "
+              "porosity rises by more than `expansion_porosity`. A step brackets a gradient: first seen at a "
+              "later step, it lies between the last step without and the first with (reported as the first "
+              "with); seen at the first step it is at or below that gradient, not resolved; never seen, it is "
+              "not reached. Thresholds:", "",
               "```json", json.dumps(thresholds_dict(th), indent=2), "```", ""]
     lines += _assessment(run_dir)
     lines += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures] + [""]

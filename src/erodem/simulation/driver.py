@@ -224,16 +224,13 @@ class Simulation:
 
     def _summary(self, status: str, wall: float, steps: int) -> dict:
         from erodem.io.outputs import read_series
-        from erodem.report.critical import StageThresholds, summarise_steps
+        from erodem.report.critical import StageThresholds, conclude
 
         model, rows = self.model, self.rows
         series = read_series(self.run_dir / "timeseries.csv")
-        steps_summary, initiation, critical = summarise_steps(series, StageThresholds())
         return {
             "name": self.scenario.name, "status": status, "erodem_version": __version__,
-            "initiation_gradient": initiation, "skeleton_deformation_gradient": critical,
-            "stages": [{"gradient": st.gradient, "stage": st.stage,
-                        "fine_loss_percent": st.fine_loss_percent} for st in steps_summary],
+            **conclude(series, StageThresholds()).summary_fields(),
             "grains_initial": rows.initial_grains, "grains_final": int(model.engine.state.n),
             "grains_eroded": int(model.eroded.count),
             "eroded_by_fraction": {str(k): v for k, v in model.eroded.count_by_fraction().items()},
