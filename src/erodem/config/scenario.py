@@ -288,7 +288,7 @@ class Coupling(_Section):
     )
     pressure_gradient_force: Flag = Field(
         True, description="grains feel -V grad p' (SPEC section 4); false: drag and buoyancy only, "
-                          "the seed-comparison variant (docs/fluid.md section 7.5)"
+                          "the seed-comparison variant (docs/fluid.md section 9)"
     )
 
 

@@ -311,7 +311,7 @@ class CoupledModel:
         buoyancy. ``False``, the seed-comparison variant: drag and buoyancy ``-rho_f V g``
         only; the fluid's equation is unchanged (its exchange term stays the drag's
         reaction), so a fixed bed takes ``n i rho_f g`` per unit volume and heaves at
-        ``(G_s - 1)(1 - n) / n`` (docs/fluid.md section 7.5).
+        ``(G_s - 1)(1 - n) / n`` (docs/fluid.md section 9).
 
     Notes
     -----
