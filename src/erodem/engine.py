@@ -32,7 +32,7 @@ from erodem.clock import Clock
 from erodem.contact.linear import LinearContactModel
 from erodem.coupling.drag import drag_law
 from erodem.domain.walls import WallSet
-from erodem.integrate import leapfrog
+from erodem.integrate import bundles, leapfrog
 from erodem.neighbors.multilevel import VerletList
 from erodem.state import GrainArrays, ParticleState, grain_field
 from erodem.threads import numba_threads
@@ -406,18 +406,30 @@ class DEMEngine:
             self._chunks_of = nb
         pkn, pks, wkn, wks = self._stiffness(parallel)
         mass, inertia = self._masses()
+        # the kernel's argument bundles (erodem.integrate.bundles): a field the step
+        # needs is one field there and one keyword here
+        ctl = bundles.StepControls(
+            dt=self.dt, gx=float(self.gravity[0]), gy=float(self.gravity[1]),
+            gz=float(self.gravity[2]), local_damping=self.local_damping,
+            half_skin2=(0.5 * self.skin) * (0.5 * self.skin),
+            max_overlap_ratio=self.runaway_overlap_ratio)
+        grains = bundles.Grains(
+            x=s.x, v=s.v, omega=s.omega, radius=s.radius, mass=mass, inertia=inertia,
+            friction=s.friction, fixed=s.fixed, wall_kn=wkn, wall_ks=wks, force=s.force,
+            torque=s.torque)
+        contacts = bundles.Contacts(
+            row_ptr=nb.row_ptr, col=nb.col, kn=pkn, ks=pks, shear=nb.shear,
+            half_overlap=nb.half_overlap, normal_force=nb.normal_force, x_build=nb.x_build,
+            chunk_rows=self._chunk_rows, buf_f=self._buf_f, buf_t=self._buf_t)
+        walls = bundles.Walls(
+            plane_point=pp, plane_normal=pn, plane_friction=pf, plane_active=pa,
+            plane_shear=g.plane_shear, plane_fn=g.plane_fn, cyl_center=cc, cyl_radius=cr,
+            cyl_friction=cf, cyl_active=ca, cyl_shear=g.cyl_shear, cyl_fn=g.cyl_fn)
+        fluid = bundles.Fluid(
+            f_ext=g.f_ext, u=g.fluid_u, porosity=g.fluid_n, drag=g.drag, drag_beta=g.drag_beta,
+            density=self.fluid_density, viscosity=self.fluid_viscosity)
         return leapfrog.step_kernels(self.drag_law)(
-            parallel, nsteps, self.dt, self.gravity,
-            s.x, s.v, s.omega, s.radius, mass, inertia, s.friction, s.fixed,
-            wkn, wks, s.force, s.torque,
-            nb.row_ptr, nb.col, pkn, pks, self._chunk_rows, nb.shear, nb.half_overlap, nb.normal_force,
-            self._buf_f, self._buf_t, nb.x_build, 0.5 * self.skin,
-            self._params, self.local_damping, self.runaway_overlap_ratio,
-            pp, pn, pf, pa, g.plane_shear, g.plane_fn,
-            cc, cr, cf, ca, g.cyl_shear, g.cyl_fn,
-            g.f_ext, g.fluid_u, g.fluid_n, self.fluid_density, self.fluid_viscosity,
-            g.drag, g.drag_beta, self._status,
-        )
+            parallel, nsteps, ctl, self._params, grains, contacts, walls, fluid, self._status)
 
     def _raise_blowup(self) -> None:
         st = self._status

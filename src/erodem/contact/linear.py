@@ -39,22 +39,36 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-import numpy as np
 from numba import njit
 
 from erodem.units import DEFAULT_EFFECTIVE_MODULUS_PA, DEFAULT_STIFFNESS_RATIO
 
-#: slots of :meth:`LinearContactModel.kernel_params` (what the kernels read)
-P_MODULUS = 0  # E* [Pa]
-P_RATIO = 1  # kappa* [-]
-P_BETA_N = 2  # normal damping ratio [-]
-P_BETA_S = 3  # shear damping ratio [-]
-P_WALL_KN = 4  # wall normal spring [N m-1] (series)
-P_WALL_KS = 5  # wall shear spring [N m-1] (series)
 #: relative size of (F_s . n)^2 below which rotating the history into the new
 #: tangent plane needs no magnitude correction (it would change F_s by < 1e-16)
 ROTATION_RESCALE_EPS = 1.0e-16
+
+
+class ContactParams(NamedTuple):
+    """The linear model's parameters as the kernels read them: a structure of scalars
+    (a Numba named tuple; a CUDA device function takes it as it is).
+
+    Made by :meth:`LinearContactModel.kernel_params`.
+    """
+
+    #: E* of the deformability method [Pa]
+    effective_modulus: float
+    #: kappa* = k_n / k_s [-]
+    stiffness_ratio: float
+    #: beta_n, critical damping ratio of the normal dashpot [-]
+    normal_damping: float
+    #: beta_s, critical damping ratio of the shear dashpot [-]
+    shear_damping: float
+    #: the wall's normal spring of the series method [N m-1]
+    wall_normal_stiffness: float
+    #: the wall's shear spring of the series method [N m-1]
+    wall_shear_stiffness: float
 
 
 @dataclass(frozen=True)
@@ -121,19 +135,9 @@ class LinearContactModel:
         """The registered stiffness law of :attr:`stiffness_method`."""
         return STIFFNESS_LAWS[self.stiffness_method]
 
-    def kernel_params(self) -> np.ndarray:
-        """Parameters packed for kernels (slots ``P_*``): [E*, kappa*, beta_n, beta_s, kn_w, ks_w]."""
-        return np.array(
-            [
-                self.effective_modulus,
-                self.stiffness_ratio,
-                self.normal_damping,
-                self.shear_damping,
-                self.wall_normal_stiffness,
-                self.wall_shear_stiffness,
-            ],
-            dtype=np.float64,
-        )
+    def kernel_params(self) -> ContactParams:
+        """The parameters the kernels read, as a :class:`ContactParams`."""
+        return ContactParams(*(float(getattr(self, name)) for name in ContactParams._fields))
 
     # Python-level helpers (tests, time-step estimate) using the same kernels
     def pair_stiffness(self, r1: float, r2: float) -> tuple[float, float]:
@@ -159,15 +163,15 @@ def deformability_pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
     """Deformability method, ball-ball: k_n = E* pi rmin^2 / (r1 + r2), k_s = k_n / kappa*
     [N m-1] for radii ``r1, r2`` [m] (the per-grain springs are not read)."""
     rmin = min(r1, r2)
-    kn = params[P_MODULUS] * math.pi * rmin * rmin / (r1 + r2)
-    return kn, kn / params[P_RATIO]
+    kn = params.effective_modulus * math.pi * rmin * rmin / (r1 + r2)
+    return kn, kn / params.stiffness_ratio
 
 
 @njit(inline="always", cache=True)
 def deformability_wall_stiffness(params, r, kn1, ks1):
     """Deformability method, ball-wall (r̄ = r, L = r): k_n = E* pi r, k_s = k_n / kappa* [N m-1]."""
-    kn = params[P_MODULUS] * math.pi * r
-    return kn, kn / params[P_RATIO]
+    kn = params.effective_modulus * math.pi * r
+    return kn, kn / params.stiffness_ratio
 
 
 @njit(inline="always", cache=True)
@@ -179,8 +183,8 @@ def series_pair_stiffness(params, r1, r2, kn1, kn2, ks1, ks2):
 @njit(inline="always", cache=True)
 def series_wall_stiffness(params, r, kn1, ks1):
     """Springs in series, ball-wall: the grain's springs with the wall's
-    ``params[P_WALL_KN], params[P_WALL_KS]`` [N m-1]."""
-    return series(kn1, params[P_WALL_KN]), series(ks1, params[P_WALL_KS])
+    ``params.wall_normal_stiffness, params.wall_shear_stiffness`` [N m-1]."""
+    return series(kn1, params.wall_normal_stiffness), series(ks1, params.wall_shear_stiffness)
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,7 @@ class StiffnessLaw:
         Its name (``LinearContactModel.stiffness_method``).
     pair : numba dispatcher
         ``pair(params, r1, r2, kn1, kn2, ks1, ks2) -> (k_n, k_s)`` [N m-1] of a ball-ball
-        contact (radii [m], per-grain springs [N m-1]).
+        contact (``params`` a :class:`ContactParams`, radii [m], per-grain springs [N m-1]).
     wall : numba dispatcher
         ``wall(params, r, kn1, ks1) -> (k_n, k_s)`` [N m-1] of a ball-wall contact.
     """
@@ -303,3 +307,115 @@ def linear_contact_force(
     ty = nz * ftx - nx * ftz
     tz = nx * fty - ny * ftx
     return fx, fy, fz, tx, ty, tz, fn, sx, sy, sz
+
+
+# ------------------------------------------------------------- pointwise contact bodies
+# Scalars in, scalars out: no arrays, no allocation. The CPU kernels inline them; a CUDA
+# kernel can call them as device functions as they are (numba.cuda.jit(device=True)).
+@njit(cache=True)
+def pair_contact(params, dt,
+                 xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
+                 xj, yj, zj, rj, vxj, vyj, vzj, wxj, wyj, wzj, mj, muj,
+                 kn, ks, sx, sy, sz):
+    """The linear law on one ball-ball pair (i, j), from the two grains' state.
+
+    Parameters
+    ----------
+    params : ContactParams
+        The dashpot ratios are read (``normal_damping``, ``shear_damping``).
+    dt : float
+        Time step [s].
+    xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui : float
+        Grain i: centre [m], radius [m], velocity [m s-1], spin [rad s-1], mass [kg],
+        friction [-]; the same for grain j.
+    kn, ks : float
+        The pair's normal and shear stiffness [N m-1].
+    sx, sy, sz : float
+        Shear spring force on i from the previous step [N] (history).
+
+    Returns
+    -------
+    touching : bool
+        The spheres overlap (d^2 < (r_i + r_j)^2); when False every other value is 0
+        (the history of an open contact is dropped).
+    overlap : float
+        delta = r_i + r_j - d [m].
+    fx, fy, fz : float
+        Contact force on i [N] (j receives the opposite).
+    tix, tiy, tiz, tjx, tjy, tjz : float
+        Contact moments on i and on j [N m] (a_i n x F_t and a_j n x F_t).
+    fn : float
+        Normal force k_n delta + c_n v_n [N] (compressive positive).
+    sx, sy, sz : float
+        Updated shear spring force on i [N].
+    """
+    dx = xj - xi
+    dy = yj - yi
+    dz = zj - zi
+    d2 = dx * dx + dy * dy + dz * dz
+    rsum = ri + rj
+    if d2 >= rsum * rsum:
+        z = 0.0
+        return False, z, z, z, z, z, z, z, z, z, z, z, z, z, z
+    d = math.sqrt(d2)
+    overlap = rsum - d
+    inv_d = 1.0 / d
+    nx = dx * inv_d
+    ny = dy * inv_d
+    nz = dz * inv_d
+    ai = ri - 0.5 * overlap
+    aj = rj - 0.5 * overlap
+    # relative velocity of i w.r.t. j at the contact point
+    vrx = (vxi + ai * (wyi * nz - wzi * ny)) - (vxj - aj * (wyj * nz - wzj * ny))
+    vry = (vyi + ai * (wzi * nx - wxi * nz)) - (vyj - aj * (wzj * nx - wxj * nz))
+    vrz = (vzi + ai * (wxi * ny - wyi * nx)) - (vzj - aj * (wxj * ny - wyj * nx))
+    cn = 0.0
+    cs = 0.0
+    if params.normal_damping > 0.0 or params.shear_damping > 0.0:
+        meff = mi * mj / (mi + mj)
+        cn = dashpot_coefficient(params.normal_damping, meff, kn)
+        cs = dashpot_coefficient(params.shear_damping, meff, ks)
+    mu = min(mui, muj)
+    fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
+        nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt, sx, sy, sz)
+    return (True, overlap, fx, fy, fz, ai * tx, ai * ty, ai * tz, aj * tx, aj * ty, aj * tz,
+            fn, sx, sy, sz)
+
+
+@njit(inline="always", cache=True)
+def wall_contact(params, dt, overlap, nx, ny, nz, vx, vy, vz, wx, wy, wz, r, m, kn, ks, mu,
+                 sx, sy, sz):
+    """The linear law on one ball-wall contact of a fixed wall.
+
+    Parameters
+    ----------
+    params : ContactParams
+        The dashpot ratios are read.
+    dt : float
+        Time step [s].
+    overlap, nx, ny, nz : float
+        delta > 0 [m] and the unit normal grain -> wall (:mod:`erodem.domain.walls`).
+    vx, vy, vz, wx, wy, wz : float
+        The grain's velocity [m s-1] and spin [rad s-1].
+    r, m : float
+        Its radius [m] and mass [kg] (m* = m against a wall).
+    kn, ks, mu : float
+        The contact's stiffnesses [N m-1] and friction [-].
+    sx, sy, sz : float
+        Shear spring force from the previous step [N].
+
+    Returns
+    -------
+    fx, fy, fz, tx, ty, tz, fn, sx, sy, sz : float
+        Force [N] and moment [N m] on the grain, the normal force [N] and the updated
+        shear spring force [N].
+    """
+    arm = r - 0.5 * overlap
+    vrx = vx + arm * (wy * nz - wz * ny)
+    vry = vy + arm * (wz * nx - wx * nz)
+    vrz = vz + arm * (wx * ny - wy * nx)
+    cn = dashpot_coefficient(params.normal_damping, m, kn)
+    cs = dashpot_coefficient(params.shear_damping, m, ks)
+    fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
+        nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt, sx, sy, sz)
+    return fx, fy, fz, arm * tx, arm * ty, arm * tz, fn, sx, sy, sz

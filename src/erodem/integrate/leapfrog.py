@@ -24,6 +24,11 @@ The loop stops early and reports through ``status`` when a grain moved more than
 half the skin since the list was built (rebuild needed) or when the state blows
 up (runaway overlap, non-finite values, a grain through a wall).
 
+Arguments come in bundles (:mod:`erodem.integrate.bundles`: grains, contacts, walls,
+fluid, step controls), and the physics of one contact is a pointwise function of scalars
+(:func:`erodem.contact.linear.pair_contact`, :func:`~erodem.contact.linear.wall_contact`):
+the loops here only gather, scatter and integrate.
+
 Registered laws enter without flags: the drag law (:data:`erodem.coupling.drag.DRAG_LAWS`)
 is compiled into the grain pass by :func:`step_kernels`, and the stiffness law
 (:data:`erodem.contact.linear.STIFFNESS_LAWS`) into :func:`stiffness_kernel`, which
@@ -40,13 +45,7 @@ import numpy as np
 from numba import njit, prange
 
 from erodem._jit import serial_twin, specialise
-from erodem.contact.linear import (
-    P_BETA_N,
-    P_BETA_S,
-    STIFFNESS_LAWS,
-    dashpot_coefficient,
-    linear_contact_force,
-)
+from erodem.contact.linear import STIFFNESS_LAWS, pair_contact, wall_contact
 from erodem.coupling.drag import drag_law as _registered_drag_law
 from erodem.domain.walls import cylinder_contact_geometry, plane_contact_geometry
 
@@ -71,42 +70,38 @@ def _sign(a):
     return 0.0
 
 
-@njit(inline="always", cache=True)
-def _wall_contact(i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
-                  params, mu, dt, shear, w):
-    """Linear law against a fixed wall (grain stiffness ``wkn[i], wks[i]`` [N m-1]);
-    updates shear[w, i]. Returns force, moment, fn."""
-    kn = wkn[i]
-    ks = wks[i]
-    arm = radius[i] - 0.5 * overlap
-    vrx = v[i, 0] + arm * (omega[i, 1] * nz - omega[i, 2] * ny)
-    vry = v[i, 1] + arm * (omega[i, 2] * nx - omega[i, 0] * nz)
-    vrz = v[i, 2] + arm * (omega[i, 0] * ny - omega[i, 1] * nx)
-    cn = dashpot_coefficient(params[P_BETA_N], mass[i], kn)
-    cs = dashpot_coefficient(params[P_BETA_S], mass[i], ks)
-    fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
-        nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt,
-        shear[w, i, 0], shear[w, i, 1], shear[w, i, 2],
-    )
-    shear[w, i, 0] = sx
-    shear[w, i, 1] = sy
-    shear[w, i, 2] = sz
-    return fx, fy, fz, arm * tx, arm * ty, arm * tz, fn
-
-
 @njit(parallel=True, cache=True)
-def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
-                chunk_rows, shear, phalf, pfn, params, max_overlap_ratio, buf_f, buf_t, status):
-    """Pass 1: linear contact law on every listed pair.
+def pair_forces(ctl, params, grains, contacts, status):
+    """Pass 1: the linear law (:func:`~erodem.contact.linear.pair_contact`) on every
+    listed pair.
 
-    ``pkn, pks`` are the pairs' stiffnesses [N m-1] (see :func:`stiffness_kernel`).
-    Chunk ``c`` handles the rows ``chunk_rows[c]:chunk_rows[c+1]`` and adds the
-    pair forces and moments of both members into its own buffers
-    ``buf_f[c], buf_t[c]`` (float64[n, 3]), which pass 2 reduces and clears: no
-    two threads ever write the same memory.
+    ``ctl`` a :class:`~erodem.integrate.bundles.StepControls`, ``params`` the
+    :class:`~erodem.contact.linear.ContactParams`, ``grains`` the
+    :class:`~erodem.integrate.bundles.Grains`, ``contacts`` the
+    :class:`~erodem.integrate.bundles.Contacts`. Chunk ``c`` handles the rows
+    ``chunk_rows[c]:chunk_rows[c+1]`` and adds the pair forces and moments of both
+    members into its own buffers ``buf_f[c], buf_t[c]`` (float64[n, 3]), which pass 2
+    reduces and clears: no two threads ever write the same memory.
     """
+    dt = ctl.dt
+    max_overlap_ratio = ctl.max_overlap_ratio
+    x = grains.x
+    v = grains.v
+    omega = grains.omega
+    radius = grains.radius
+    mass = grains.mass
+    friction = grains.friction
+    row_ptr = contacts.row_ptr
+    col = contacts.col
+    pkn = contacts.kn
+    pks = contacts.ks
+    shear = contacts.shear
+    phalf = contacts.half_overlap
+    pfn = contacts.normal_force
+    chunk_rows = contacts.chunk_rows
+    buf_f = contacts.buf_f
+    buf_t = contacts.buf_t
     nchunks = chunk_rows.shape[0] - 1
-    damped = params[P_BETA_N] > 0.0 or params[P_BETA_S] > 0.0
     for c in prange(nchunks):
         bf = buf_f[c]
         bt = buf_t[c]
@@ -133,13 +128,14 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
             tzi = 0.0
             for p in range(row_ptr[i], row_ptr[i + 1]):
                 j = col[p]
-                rj = radius[j]
-                dx = x[j, 0] - xi
-                dy = x[j, 1] - yi
-                dz = x[j, 2] - zi
-                d2 = dx * dx + dy * dy + dz * dz
-                rsum = ri + rj
-                if d2 >= rsum * rsum:
+                (touching, overlap, fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, fn,
+                 sx, sy, sz) = pair_contact(
+                    params, dt, xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
+                    x[j, 0], x[j, 1], x[j, 2], radius[j], v[j, 0], v[j, 1], v[j, 2],
+                    omega[j, 0], omega[j, 1], omega[j, 2], mass[j], friction[j],
+                    pkn[p], pks[p], shear[p, 0], shear[p, 1], shear[p, 2],
+                )
+                if not touching:
                     if phalf[p] != 0.0:
                         shear[p, 0] = 0.0
                         shear[p, 1] = 0.0
@@ -147,37 +143,9 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
                         phalf[p] = 0.0
                         pfn[p] = 0.0
                     continue
-                d = math.sqrt(d2)
-                overlap = rsum - d
-                if overlap > max_overlap_ratio * min(ri, rj):
+                if overlap > max_overlap_ratio * min(ri, radius[j]):
                     status[STATUS_BLOWUP] = BLOWUP_OVERLAP
                     status[STATUS_INDEX] = p
-                inv_d = 1.0 / d
-                nx = dx * inv_d
-                ny = dy * inv_d
-                nz = dz * inv_d
-                ai = ri - 0.5 * overlap
-                aj = rj - 0.5 * overlap
-                # relative velocity of i w.r.t. j at the contact point
-                vrx = (vxi + ai * (wyi * nz - wzi * ny)) - (
-                    v[j, 0] - aj * (omega[j, 1] * nz - omega[j, 2] * ny))
-                vry = (vyi + ai * (wzi * nx - wxi * nz)) - (
-                    v[j, 1] - aj * (omega[j, 2] * nx - omega[j, 0] * nz))
-                vrz = (vzi + ai * (wxi * ny - wyi * nx)) - (
-                    v[j, 2] - aj * (omega[j, 0] * ny - omega[j, 1] * nx))
-                kn = pkn[p]
-                ks = pks[p]
-                cn = 0.0
-                cs = 0.0
-                if damped:
-                    meff = mi * mass[j] / (mi + mass[j])
-                    cn = dashpot_coefficient(params[P_BETA_N], meff, kn)
-                    cs = dashpot_coefficient(params[P_BETA_S], meff, ks)
-                mu = min(mui, friction[j])
-                fx, fy, fz, tx, ty, tz, fn, sx, sy, sz = linear_contact_force(
-                    nx, ny, nz, overlap, vrx, vry, vrz, kn, ks, mu, cn, cs, dt,
-                    shear[p, 0], shear[p, 1], shear[p, 2],
-                )
                 shear[p, 0] = sx
                 shear[p, 1] = sy
                 shear[p, 2] = sz
@@ -186,15 +154,15 @@ def pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr, col, pkn, pks,
                 fxi += fx
                 fyi += fy
                 fzi += fz
-                txi += ai * tx
-                tyi += ai * ty
-                tzi += ai * tz
+                txi += tix
+                tyi += tiy
+                tzi += tiz
                 bf[j, 0] -= fx
                 bf[j, 1] -= fy
                 bf[j, 2] -= fz
-                bt[j, 0] += aj * tx
-                bt[j, 1] += aj * ty
-                bt[j, 2] += aj * tz
+                bt[j, 0] += tjx
+                bt[j, 1] += tjy
+                bt[j, 2] += tjz
             bf[i, 0] += fxi
             bf[i, 1] += fyi
             bf[i, 2] += fzi
@@ -209,29 +177,62 @@ def drag_law(wx, wy, wz, porosity, radius, rho_f, mu_f):
     raise NotImplementedError("grain_update is a template: use step_kernels(drag)")
 
 
-def grain_update(
-    dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn, wks,
-    force, torque, buf_f, buf_t, x_build, half_skin2, params, local_damping,
-    plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
-    cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-    f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
-):
+def grain_update(ctl, params, grains, contacts, walls, fluid, status):
     """Pass 2: resultant force and moment per grain, local damping, leapfrog update.
 
     A template: :func:`step_kernels` compiles it with a registered ``drag_law`` in place.
-    ``wkn, wks`` are the grains' wall stiffnesses [N m-1] (:func:`stiffness_kernel`).
+    Reads and writes the bundles of :mod:`erodem.integrate.bundles`.
     """
+    dt = ctl.dt
+    gravity_x = ctl.gx
+    gravity_y = ctl.gy
+    gravity_z = ctl.gz
+    half_skin2 = ctl.half_skin2
+    local_damping = ctl.local_damping
+    x = grains.x
+    v = grains.v
+    omega = grains.omega
+    radius = grains.radius
+    mass = grains.mass
+    inertia = grains.inertia
+    friction = grains.friction
+    fixed = grains.fixed
+    wkn = grains.wall_kn
+    wks = grains.wall_ks
+    force = grains.force
+    torque = grains.torque
+    buf_f = contacts.buf_f
+    buf_t = contacts.buf_t
+    x_build = contacts.x_build
+    plane_point = walls.plane_point
+    plane_normal = walls.plane_normal
+    plane_friction = walls.plane_friction
+    plane_active = walls.plane_active
+    plane_shear = walls.plane_shear
+    plane_fn = walls.plane_fn
+    cyl_center = walls.cyl_center
+    cyl_radius = walls.cyl_radius
+    cyl_friction = walls.cyl_friction
+    cyl_active = walls.cyl_active
+    cyl_shear = walls.cyl_shear
+    cyl_fn = walls.cyl_fn
+    f_ext = fluid.f_ext
+    fluid_u = fluid.u
+    fluid_n = fluid.porosity
+    drag_out = fluid.drag
+    beta_out = fluid.drag_beta
+    rho_f = fluid.density
+    mu_f = fluid.viscosity
     n = x.shape[0]
     nplanes = plane_point.shape[0]
     ncyl = cyl_center.shape[0]
     nchunks = buf_f.shape[0]
-    # --------------------------------------------------------- 2. grains
     for i in prange(n):
         ri = radius[i]
         mi = mass[i]
-        fx = mi * gravity[0] + f_ext[i, 0]
-        fy = mi * gravity[1] + f_ext[i, 1]
-        fz = mi * gravity[2] + f_ext[i, 2]
+        fx = mi * gravity_x + f_ext[i, 0]
+        fy = mi * gravity_y + f_ext[i, 1]
+        fz = mi * gravity_z + f_ext[i, 2]
         tx = 0.0
         ty = 0.0
         tz = 0.0
@@ -259,57 +260,49 @@ def grain_update(
             buf_t[c, i, 0] = 0.0
             buf_t[c, i, 1] = 0.0
             buf_t[c, i, 2] = 0.0
-        for w in range(nplanes):
-            if plane_active[w] == 0:
-                continue
-            overlap, nx, ny, nz = plane_contact_geometry(
-                x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],
-                plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1], plane_normal[w, 2],
-            )
+        for w in range(nplanes + ncyl):
+            if w < nplanes:
+                if plane_active[w] == 0:
+                    continue
+                overlap, nx, ny, nz = plane_contact_geometry(
+                    x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],
+                    plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1],
+                    plane_normal[w, 2],
+                )
+                mu_w = plane_friction[w]
+                shear = plane_shear[w]
+                fn_w = plane_fn[w]
+            else:
+                k = w - nplanes
+                if cyl_active[k] == 0:
+                    continue
+                overlap, nx, ny, nz = cylinder_contact_geometry(
+                    x[i, 0], x[i, 1], ri, cyl_center[k, 0], cyl_center[k, 1], cyl_radius[k])
+                mu_w = cyl_friction[k]
+                shear = cyl_shear[k]
+                fn_w = cyl_fn[k]
             if overlap <= 0.0:
-                plane_shear[w, i, 0] = 0.0
-                plane_shear[w, i, 1] = 0.0
-                plane_shear[w, i, 2] = 0.0
-                plane_fn[w, i] = 0.0
+                # clear an opened contact's state (read first: most grains touch no wall,
+                # and a read costs less than rewriting zeros every step)
+                if fn_w[i] != 0.0 or shear[i, 0] != 0.0 or shear[i, 1] != 0.0 or shear[i, 2] != 0.0:
+                    shear[i, 0] = 0.0
+                    shear[i, 1] = 0.0
+                    shear[i, 2] = 0.0
+                    fn_w[i] = 0.0
                 continue
             if overlap > ri:
                 status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
                 status[STATUS_INDEX] = i
                 status[STATUS_WALL] = w
-            mu = min(friction[i], plane_friction[w])
-            gx, gy, gz, hx, hy, hz, fn = _wall_contact(
-                i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
-                params, mu, dt, plane_shear, w,
+            gx, gy, gz, hx, hy, hz, fn, sx, sy, sz = wall_contact(
+                params, dt, overlap, nx, ny, nz, v[i, 0], v[i, 1], v[i, 2],
+                omega[i, 0], omega[i, 1], omega[i, 2], ri, mi, wkn[i], wks[i],
+                min(friction[i], mu_w), shear[i, 0], shear[i, 1], shear[i, 2],
             )
-            plane_fn[w, i] = fn
-            fx += gx
-            fy += gy
-            fz += gz
-            tx += hx
-            ty += hy
-            tz += hz
-        for w in range(ncyl):
-            if cyl_active[w] == 0:
-                continue
-            overlap, nx, ny, nz = cylinder_contact_geometry(
-                x[i, 0], x[i, 1], ri, cyl_center[w, 0], cyl_center[w, 1], cyl_radius[w]
-            )
-            if overlap <= 0.0:
-                cyl_shear[w, i, 0] = 0.0
-                cyl_shear[w, i, 1] = 0.0
-                cyl_shear[w, i, 2] = 0.0
-                cyl_fn[w, i] = 0.0
-                continue
-            if overlap > ri:
-                status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
-                status[STATUS_INDEX] = i
-                status[STATUS_WALL] = nplanes + w
-            mu = min(friction[i], cyl_friction[w])
-            gx, gy, gz, hx, hy, hz, fn = _wall_contact(
-                i, overlap, nx, ny, nz, v, omega, radius, mass, wkn, wks,
-                params, mu, dt, cyl_shear, w,
-            )
-            cyl_fn[w, i] = fn
+            shear[i, 0] = sx
+            shear[i, 1] = sy
+            shear[i, 2] = sz
+            fn_w[i] = fn
             fx += gx
             fy += gy
             fz += gz
@@ -370,51 +363,25 @@ def grain_update_serial(*args):
     raise NotImplementedError("advance is a template: use step_kernels(drag)")
 
 
-def advance(
-    parallel, nsteps, dt, gravity,
-    x, v, omega, radius, mass, inertia, friction, fixed, wkn, wks, force, torque,
-    row_ptr, col, pkn, pks, chunk_rows, shear, phalf, pfn, buf_f, buf_t, x_build, half_skin,
-    params, local_damping, max_overlap_ratio,
-    plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
-    cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-    f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out,
-    status,
-):
-    """Advance up to ``nsteps`` steps of ``dt`` [s]; returns the number done.
+def advance(parallel, nsteps, ctl, params, grains, contacts, walls, fluid, status):
+    """Advance up to ``nsteps`` steps of ``ctl.dt`` [s]; returns the number done.
 
     A template: :func:`step_kernels` compiles it, per drag law, calling that law's
     grain pass. ``parallel`` selects the threaded passes (one chunk per thread) or their
     serial twins (one chunk).
 
-    All arrays are the engine's (see :class:`erodem.engine.DEMEngine`); they are
-    updated in place. ``status`` (int64[4]) reports why the loop stopped early.
+    The bundles (:mod:`erodem.integrate.bundles`) and ``params``
+    (:class:`~erodem.contact.linear.ContactParams`) hold the engine's arrays
+    (:class:`erodem.engine.DEMEngine`); they are updated in place. ``status``
+    (int64[4]) reports why the loop stopped early.
     """
-    half_skin2 = half_skin * half_skin
     for step in range(nsteps):
         if parallel:
-            pair_forces(dt, x, v, omega, radius, mass, friction, row_ptr,
-                        col, pkn, pks, chunk_rows, shear, phalf, pfn, params, max_overlap_ratio, buf_f,
-                        buf_t, status)
-            grain_update(
-                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn,
-                wks, force, torque, buf_f, buf_t, x_build, half_skin2, params,
-                local_damping,
-                plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
-                cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-                f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
-            )
+            pair_forces(ctl, params, grains, contacts, status)
+            grain_update(ctl, params, grains, contacts, walls, fluid, status)
         else:
-            pair_forces_serial(dt, x, v, omega, radius, mass, friction,
-                               row_ptr, col, pkn, pks, chunk_rows, shear, phalf, pfn, params,
-                               max_overlap_ratio, buf_f, buf_t, status)
-            grain_update_serial(
-                dt, gravity, x, v, omega, radius, mass, inertia, friction, fixed, wkn,
-                wks, force, torque, buf_f, buf_t, x_build, half_skin2, params,
-                local_damping,
-                plane_point, plane_normal, plane_friction, plane_active, plane_shear, plane_fn,
-                cyl_center, cyl_radius, cyl_friction, cyl_active, cyl_shear, cyl_fn,
-                f_ext, fluid_u, fluid_n, rho_f, mu_f, drag_out, beta_out, status,
-            )
+            pair_forces_serial(ctl, params, grains, contacts, status)
+            grain_update_serial(ctl, params, grains, contacts, walls, fluid, status)
         if status[STATUS_BLOWUP] != BLOWUP_NONE or status[STATUS_REBUILD] != 0:
             return step + 1
     return nsteps
