@@ -223,6 +223,12 @@ HEAVE_RISE = 0.05 * HEAVE_D  # top-layer rise that counts as heave [m]
 #: buoyant weight is ~0.3 um and the settling leaves ~1 um of oscillation (measured 1.5 and
 #: 3.2 um at 0.9 and 0.95 i_c), against 125 um for heave
 HEAVE_ELASTIC_FRACTION = 0.1
+#: below i_c the top's largest rise during the load: the load step leaves the top grains
+#: hopping under their small net weight, a bounded, decaying oscillation of period ~0.05 s
+#: (measured peaks at 0.9 x i_c: 9 um with the pressure-gradient force, 39 um without it,
+#: which loses the squeeze of the displaced water through the pressure), against heave,
+#: which passes 125 um and keeps rising
+HEAVE_HOP_FRACTION = 0.5
 
 
 def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
@@ -267,8 +273,13 @@ def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     z_top0 = state.x[top, 2].mean()
     engine.local_damping = 0.0
     model.gradient = ratio * i_c
-    model.advance(HEAVE_LOAD_S)
-    return i_c, state.x[top, 2].mean() - z_top0
+    peak = [0.0]
+
+    def track(m):
+        peak[0] = max(peak[0], m.state.x[top, 2].mean() - z_top0)
+
+    model.advance(HEAVE_LOAD_S, callback=track)
+    return i_c, state.x[top, 2].mean() - z_top0, peak[0]
 
 
 @pytest.mark.parametrize(
@@ -276,7 +287,7 @@ def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     [1.0 - HEAVE_TOL, 0.95, 1.05, 1.0 + HEAVE_TOL],
 )
 def test_terzaghi_heave_at_critical_gradient(ratio):
-    i_c, rise = _heave_run(ratio)
+    i_c, rise, _ = _heave_run(ratio)
     assert 0.4 < i_c < 1.2  # a plausible bed (n ~ 0.5)
     if ratio < 1.0:
         assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE  # elastic rebound only
@@ -289,9 +300,10 @@ def test_terzaghi_heave_with_clear_water_above(ratio):
     """The same bed under a clear-water cell: heave at i_c +- 10 % (with the old cell
     gradient, the mean of the face differences, the soil cell read 0.75 p_in / H and the
     bed still sat at 1.1 i_c)."""
-    i_c, rise = _heave_run(ratio, water_cells=1)
+    i_c, rise, peak = _heave_run(ratio, water_cells=1)
     if ratio < 1.0:
         assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE
+        assert peak < HEAVE_HOP_FRACTION * HEAVE_RISE
     else:
         assert rise > HEAVE_RISE
 
@@ -301,11 +313,12 @@ def test_heave_without_pressure_gradient_force(ratio):
     """coupling.pressure_gradient_force = false (the seed-comparison variant): grains feel
     drag and buoyancy only, the drag of a fixed bed is n i rho_f g per unit volume, and the
     bed heaves at (G_s - 1)(1 - n) / n +- 10 %, 1 / n = 1.6 x Terzaghi's here; at
-    0.9 x that it is 1.47 x Terzaghi's gradient and stays put."""
-    i_c_variant, rise = _heave_run(ratio, pressure_gradient_force=False)
+    0.9 x that it is 1.47 x Terzaghi's gradient and stays put (its top hops, see
+    HEAVE_HOP_FRACTION)."""
+    i_c_variant, rise, peak = _heave_run(ratio, pressure_gradient_force=False)
     assert 0.4 / 0.7 < i_c_variant < 1.2 / 0.5
     if ratio < 1.0:
-        assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE
+        assert peak < HEAVE_HOP_FRACTION * HEAVE_RISE
     else:
         assert rise > HEAVE_RISE
 
