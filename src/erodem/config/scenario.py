@@ -155,6 +155,24 @@ LID_AT_SEEPAGE = ("removed", "fixed")
 #: steps over which a packing stage's unbalanced-force ratio must reach a new low
 #: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log")
 DEFAULT_PLATEAU_STEPS = 20_000
+#: confined preparation: the largest overlap (/ smaller radius) its equilibrium allows.
+#: Holding a grading at a porosity below what it packs stress-free takes overlaps:
+#: measured largest 0.089 on the test model at n = 0.35 (99th percentile 0.026) and
+#: 0.11 on the 2 + 1 mm test specimen at n = 0.40; 0.15 keeps margin below the
+#: engine's runaway bound (0.5) (docs/specimen.md, "Confined")
+DEFAULT_CONFINED_MAX_OVERLAP_RATIO = 0.15
+
+
+#: allowed values of sample.preparation (docs/specimen.md): "settled", stress-free
+#: gravity deposition; "confined", the seed's: generated through the whole height at
+#: the target porosity in the closed container, cycled with the lid fixed
+PREPARATIONS = ("settled", "confined")
+#: allowed values of sample.lid_at_seepage: the lid "removed" when seepage starts
+#: (the seed's open outlet) or kept "fixed" where the packing left it
+LID_AT_SEEPAGE = ("removed", "fixed")
+#: steps over which a packing stage's unbalanced-force ratio must reach a new low
+#: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log")
+DEFAULT_PLATEAU_STEPS = 20_000
 
 
 class Packing(_Section):
@@ -200,6 +218,9 @@ class Packing(_Section):
     placement_retry_factor: OpenUnit = Field(0.95, description="radius scale factor per placement retry [-]")
     plateau_steps: Count = Field(DEFAULT_PLATEAU_STEPS,
                                  description="a stage whose ratio makes no new low in this many steps ends [steps]")
+    confined_max_overlap_ratio: OpenUnit = Field(
+        DEFAULT_CONFINED_MAX_OVERLAP_RATIO,
+        description="confined preparation: equilibrium's largest overlap / smaller radius below this [-]")
 
 
 class Sample(_Section):

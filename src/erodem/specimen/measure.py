@@ -145,3 +145,41 @@ def equilibrium_ratio(engine, how: str = "mean") -> float:
     if how == "by-fraction":
         return float(np.max(unbalanced_force_ratio_by_fraction(engine)))
     raise ValueError(f"unbalanced-force measure {how!r}: allowed 'mean', 'by-fraction'")
+
+
+def mean_stress(engine, container_radius: float, height: float) -> float:
+    r"""Mean stress [Pa] carried by the contacts (compression > 0), the trace of the
+    Love-Weber stress over 3 (the shear forces are normal to the branch vectors and add
+    nothing to the trace):
+
+    .. math:: p = \frac{1}{3 V}\Big[\sum_{pairs} F_n\,(r_i + r_j - \delta)
+              + \sum_{wall\ contacts} F_n\,(r_i - \delta)\Big],\quad V = \pi R^2 H.
+    """
+    s, nb = engine.state, engine.neighbors
+    active = nb.half_overlap > 0.0
+    i, j = nb.first[active], nb.col[active]
+    branch = s.radius[i] + s.radius[j] - 2.0 * nb.half_overlap[active]
+    total = float(np.sum(nb.normal_force[active] * branch))
+    fn = np.concatenate([engine.plane_fn, engine.cyl_fn]) if s.n else np.zeros((0, 0))
+    if fn.size:
+        kn = wall_normal_stiffness(engine.model, s.radius, engine.kn_grain)
+        arm = s.radius[None, :] - fn / kn[None, :]
+        total += float(np.sum(np.where(fn > 0.0, fn * arm, 0.0)))
+    return total / (3.0 * math.pi * container_radius**2 * height)
+
+
+def fines_share_profile(x, radius, top, bands, bottom=0.0) -> np.ndarray:
+    """The finest size group's share [-] of the solid volume in each of ``bands`` equal
+    height bands over [bottom, top] [m] (exact sphere volumes between the band planes);
+    the finest group is the grains within a radius ratio 2 of the smallest
+    (:func:`erodem.specimen.placement.size_groups`)."""
+    from erodem.specimen.placement import size_groups
+
+    fine = np.zeros(radius.size, dtype=bool)
+    fine[size_groups(radius)[-1]] = True
+    edges = np.linspace(bottom, top, bands + 1)
+    share = np.empty(bands)
+    for k in range(bands):
+        v = sphere_slab_volume(x[:, 2], radius, edges[k], edges[k + 1])
+        share[k] = v[fine].sum() / v.sum() if v.sum() > 0 else 0.0
+    return share

@@ -197,6 +197,19 @@ class PackingReport:
     #: largest grain speed [m s-1] (translation, and rotation x radius) at the last
     #: check, before the velocities are set to zero
     max_speed: float = float("nan")
+    #: the preparation (``sample.preparation``): "settled" or "confined"
+    preparation: str = "settled"
+    #: one record per stage (:class:`StageRecord` as a dict): name, steps, simulated
+    #: time [s], wall time [s], step [s], gravity and stiffness factors, first and
+    #: last unbalanced-force ratio, why it ended ("criterion", "plateau", "budget")
+    stages: list = field(default_factory=list)
+    #: mean stress in the sample at the end [Pa] (trace of the contacts' Love-Weber
+    #: stress / 3 over pi R^2 H_sample; locked in by the confined preparation, the
+    #: weight's alone for a settled one), summed wall normal forces [N] by wall, the
+    #: finest size group's share of the solid volume by height band
+    locked_in_stress: float = 0.0
+    wall_normal_forces: dict = field(default_factory=dict)
+    fines_share_by_band: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -231,6 +244,16 @@ class PackingReport:
                      f"(at {self.lid_height * 1e3:.3f} mm)")
         lines.append(f"  equilibrium      {'reached' if self.converged else 'NOT reached'}"
                      + (f" ({self.note})" if self.note else ""))
+        lines.append(f"  preparation      {self.preparation}")
+        walls = ", ".join(f"{k} {v:.4g} N" for k, v in self.wall_normal_forces.items())
+        lines.append(f"  locked-in stress {self.locked_in_stress:.4g} Pa (mean stress); wall normal "
+                     f"forces {walls}")
+        lines.append("  fines share      " + " / ".join(f"{x:.3f}" for x in self.fines_share_by_band)
+                     + " of the solid by band, bottom to top")
+        if self.stages:
+            lines.append("  stages")
+            for st in self.stages:
+                lines.append("    " + StageRecord(**st).line())
         return "\n".join(lines)
 
 
@@ -318,6 +341,9 @@ class ProgressEvent:
     max_overlap_ratio: float
     lid_height: float
     gravity_factor: float = 1.0
+    #: simulated time [s] and step [s] at the check
+    time: float = 0.0
+    dt: float = 0.0
 
 
 # ------------------------------------------------------------------ generation
@@ -362,6 +388,13 @@ def generate(
 
 def _generate(spec, dem, progress, force, grains) -> Specimen:
     check_resources(estimate(spec), force)
+    if spec.preparation == "confined":
+        if grains is not None:
+            raise SpecimenError(
+                "sample.preparation = 'confined': the confined preparation places and grows its "
+                "own grains; grains given (a grain CSV in sample.file) are settled in place: use "
+                "sample.preparation = 'settled' with them")
+        return _generate_confined(spec, dem, progress)
     pk = spec.packing
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -432,11 +465,14 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
         if sifted:  # the skeleton held still: its weight must not rest on soft fines
             state.fixed[:] = 1
             _set_modulus(engine, model, pk.packing_stiffness_factor)
+            runner.stiffness_factor = pk.packing_stiffness_factor
             _set_gravity(engine, pk.settling_gravity_factor)
+            runner.gravity_factor = pk.settling_gravity_factor
             _set_friction(engine, pk.deposition_friction, pk.deposition_friction)
             fines_friction = pk.compaction_friction
         else:
             _set_gravity(engine, 0.0)
+            runner.gravity_factor = 0.0
             _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
             fines_friction = pk.expansion_friction
         height = engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]
@@ -463,14 +499,16 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
             for gravity, stiffness, limit in stages:
                 _set_gravity(engine, gravity)
                 _set_modulus(engine, model, stiffness)
+                runner.stiffness_factor = stiffness
                 runner.choose_timestep()
                 runner.settle("compaction", limit=limit, gravity_factor=gravity,
-                              tol=pk.deposition_unbalanced_force_tol, check_overlap=False)
+                              tol=pk.deposition_unbalanced_force_tol, check_overlap=False,
+                              plateau=True)
             # the skeleton released onto the still frictionless bed, so that fines
             # wedged against it while it was held can unload before friction locks them
             state.fixed[:] = 0
             runner.settle("compaction", limit=unloading, tol=pk.deposition_unbalanced_force_tol,
-                          check_overlap=False)
+                          check_overlap=False, plateau=True)
     growth_steps = engine.steps
 
     # with the servo the sample settles with a free top: the lid is lifted clear of
@@ -489,7 +527,7 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
     for factor in factors:
         _set_gravity(engine, factor)
         runner.choose_timestep()
-        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor)
+        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True)
     packing_dt = engine.dt
     engine.dt = dem.timestep
     if pk.lid_servo:
@@ -499,18 +537,77 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
     # run's step then check that the calmed packing is in equilibrium
     state.v[:] = 0.0
     state.omega[:] = 0.0
-    converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps)
+    converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)
     lid_removed = False
     if pk.remove_lid:
         engine.remove_wall("lid")
         lid_removed = True
-        converged = runner.settle("lid", limit=pk.max_steps, minimum=pk.final_steps)
+        converged = runner.settle("lid", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)
     max_speed = _max_speed(state)
     state.v[:] = 0.0  # at rest (a freely rolling grain has no unbalanced force)
     state.omega[:] = 0.0
     state.x_ref[:] = state.x
     report = _report(engine, spec, growth_steps, time.perf_counter() - t0, scale, packing_dt,
-                     lid_removed, converged, max_speed)
+                     lid_removed, converged, max_speed, ended=runner.stages[-1].ended)
+    report.stages = [asdict(r) for r in runner.stages]
+    return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem,
+                    contacts=ContactHistory.capture(engine))
+
+
+def _generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
+    """The seed's preparation (SPEC section 2; the seed's section 3.2): every grain
+    placed homogeneously through the whole closed container at ``initial_radius_scale``
+    (lower while it does not fit), grown together to its final radius by radius
+    expansion (:func:`_grow`, each stage's overlap bounded by ``growth_overlap_ratio``,
+    gravity off, at ``expansion_friction``), then cycled under g at the run's friction
+    and stiffness with the lid fixed at the container height until the equilibrium
+    criterion holds. The solid volume fills the closed container at the target
+    porosity, whatever stress that locks in (reported: mean stress, wall forces)."""
+    pk = spec.packing
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(spec.seed)
+    R, H = spec.container_radius, spec.container_height
+    d, frac = spec.grading.draw(spec.solid_volume, rng)
+    r_final = 0.5 * d
+    x, scale = _place_scaled(r_final, R, H, pk.initial_radius_scale, pk.placement_retry_factor, rng)
+    state = ParticleState.from_arrays(x, r_final * scale, spec.density,
+                                      friction=pk.expansion_friction, fraction=frac)
+    walls = WallSet.container(spec.container_diameter, H, friction=pk.expansion_friction)
+    model = LinearContactModel(effective_modulus=dem.effective_modulus,
+                               stiffness_ratio=dem.stiffness_ratio)
+    engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
+    runner = _Runner(engine, dem.timestep, pk, progress)
+    # 1. radius expansion of every grain together, gravity off, in the closed container
+    _set_gravity(engine, 0.0)
+    runner.gravity_factor = 0.0
+    runner.choose_timestep()
+    _grow(runner, r_final, np.ones(state.n, dtype=bool), pk, servo=False)
+    # the grown grains relax frictionless at their final size, gravity still off: the
+    # growth stages leave too little time for the rearrangements that spread the
+    # packing's stress (until the ratio is at the tolerance or stops falling)
+    runner.settle("relax", limit=pk.max_steps, gravity_factor=0.0, check_overlap=False, plateau=True)
+    growth_steps = engine.steps
+    # 2. cycled under g at the run's friction, the lid fixed, to the criterion
+    _set_friction(engine, dem.friction, dem.wall_friction)
+    _set_gravity(engine, 1.0)
+    runner.choose_timestep()
+    bound = pk.confined_max_overlap_ratio
+    runner.settle("confined", limit=pk.max_steps, plateau=True, overlap_bound=bound)
+    packing_dt = engine.dt
+    # 3. at rest at the run's step (velocities zeroed: a freely rolling grain has no
+    #    unbalanced force), final_steps cycled and the criterion checked again
+    engine.dt = dem.timestep
+    state.v[:] = 0.0
+    state.omega[:] = 0.0
+    converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True,
+                              overlap_bound=bound)
+    max_speed = _max_speed(state)
+    state.v[:] = 0.0
+    state.omega[:] = 0.0
+    state.x_ref[:] = state.x
+    report = _report(engine, spec, growth_steps, time.perf_counter() - t0, scale, packing_dt,
+                     False, converged, max_speed, overlap_bound=bound, ended=runner.stages[-1].ended)
+    report.stages = [asdict(r) for r in runner.stages]
     return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem,
                     contacts=ContactHistory.capture(engine))
 
@@ -584,8 +681,49 @@ def stiffening_factors(factor: float, stages: int) -> list[float]:
     return [factor ** (1.0 - k / stages) for k in range(1, stages)] + [1.0]
 
 
+@dataclass
+class StageRecord:
+    """What one packing stage cost and reached (docs/specimen.md, "Stage log").
+
+    Attributes
+    ----------
+    name : str
+        Stage ("deposition", "growth", "compaction", "settling", "final", "lid", ...).
+    steps : int
+    simulated_time : float
+        Steps x step [s].
+    wall_time : float
+        [s].
+    timestep : float
+        Step of the stage's last segment [s].
+    gravity_factor, stiffness_factor : float
+        Gravity / g and E* / the run's E* [-].
+    first_ratio, last_ratio : float
+        Unbalanced-force ratio at the stage's first and last check [-].
+    ended : str
+        "criterion" (met), "plateau" (the ratio stopped falling), "budget" (step limit).
+    """
+
+    name: str
+    steps: int
+    simulated_time: float
+    wall_time: float
+    timestep: float
+    gravity_factor: float
+    stiffness_factor: float
+    first_ratio: float
+    last_ratio: float
+    ended: str
+
+    def line(self) -> str:
+        return (f"{self.name:<11s} g x {self.gravity_factor:<5.3g} E* x {self.stiffness_factor:<5.3g} "
+                f"{self.steps:>9,d} steps {self.simulated_time:9.4f} s sim {self.wall_time:8.1f} s wall "
+                f"dt {self.timestep:.3g} s ratio {self.first_ratio:.2e} -> {self.last_ratio:.2e} "
+                f"({self.ended})")
+
+
 class _Runner:
-    """Runs the engine at the packing step and checks equilibrium."""
+    """Runs the engine at the packing step, checks equilibrium and logs each stage."""
 
     def __init__(self, engine: DEMEngine, run_dt: float, pk, progress):
         self.engine = engine
@@ -593,6 +731,9 @@ class _Runner:
         self.pk = pk
         self.progress = progress
         self.scale = 1.0
+        self.gravity_factor = 1.0
+        self.stiffness_factor = 1.0
+        self.stages: list[StageRecord] = []
 
     def choose_timestep(self) -> None:
         """Packing step: ``timestep_safety`` x critical, within [run, factor x run]."""
@@ -617,31 +758,79 @@ class _Runner:
         if self.progress is not None:
             e = self.engine
             self.progress(ProgressEvent(stage, e.steps, scale, e.unbalanced_force_ratio(),
-                                        measure.max_overlap_ratio(e), e.walls["lid"].point[2]))
+                                        measure.max_overlap_ratio(e), e.walls["lid"].point[2],
+                                        self.gravity_factor, e.time, e.dt))
+
+    def begin(self) -> tuple[int, float, float]:
+        """(steps, simulated time [s], wall clock [s]) at the start of a stage."""
+        e = self.engine
+        return e.steps, e.time, time.perf_counter()
+
+    def end(self, name: str, start, first: float, last: float, ended: str) -> None:
+        """Log the stage begun at ``start`` (:meth:`begin`)."""
+        e = self.engine
+        self.stages.append(StageRecord(name, int(e.steps - start[0]), float(e.time - start[1]),
+                                       time.perf_counter() - start[2], float(e.dt),
+                                       float(self.gravity_factor), float(self.stiffness_factor),
+                                       float(first), float(last), ended))
 
     def settle(self, stage: str, *, limit: int, minimum: int = 0, gravity_factor: float = 1.0,
-               tol: float | None = None, check_overlap: bool | None = None) -> bool:
+               tol: float | None = None, check_overlap: bool | None = None,
+               plateau: bool = False, overlap_bound: float | None = None) -> bool:
         """Cycle until equilibrium (after at least ``minimum`` steps); False at ``limit``.
 
         Equilibrium: the unbalanced-force ratio (``unbalanced_force_measure``) below
         ``tol`` (default ``unbalanced_force_tol``) and, if ``check_overlap`` (default:
-        under plain gravity), the largest overlap below ``max_overlap_ratio``.
+        under plain gravity), the largest overlap below ``overlap_bound`` (default
+        ``max_overlap_ratio``). With
+        ``plateau`` the stage also ends (returning False) once the ratio has not
+        reached a new low of ``PLATEAU_GAIN`` x the previous one for
+        ``plateau_steps`` (:func:`ratio_plateaued`).
         """
         e, pk = self.engine, self.pk
-        start = e.steps
+        self.gravity_factor = gravity_factor
+        start = self.begin()
         if check_overlap is None:
             check_overlap = gravity_factor == 1.0
-        while e.steps - start < limit:
+        history: list[tuple[int, float]] = []
+        ended = "budget"
+        while e.steps - start[0] < limit:
             self.run(pk.check_interval)
             ratio = measure.equilibrium_ratio(e, pk.unbalanced_force_measure)
             overlap = measure.max_overlap_ratio(e)
+            history.append((e.steps, ratio))
             if self.progress is not None:
                 self.progress(ProgressEvent(stage, e.steps, self.scale, ratio, overlap,
-                                            e.walls["lid"].point[2], gravity_factor))
-            overlap_ok = overlap < pk.max_overlap_ratio or not check_overlap
-            if e.steps - start >= minimum and ratio < (tol or pk.unbalanced_force_tol) and overlap_ok:
-                return True
+                                            e.walls["lid"].point[2], gravity_factor, e.time, e.dt))
+            overlap_ok = overlap < (overlap_bound or pk.max_overlap_ratio) or not check_overlap
+            if e.steps - start[0] >= minimum and ratio < (tol or pk.unbalanced_force_tol) and overlap_ok:
+                ended = "criterion"
+                break
+            if plateau and e.steps - start[0] >= minimum and ratio_plateaued(history, pk.plateau_steps):
+                ended = "plateau"
+                break
+        first = history[0][1] if history else float("nan")
+        last = history[-1][1] if history else float("nan")
+        self.end(stage, start, first, last, ended)
+        return ended == "criterion"
+
+
+#: a stage "plateaus" when its ratio has not fallen below this x its lowest value of
+#: ``plateau_steps`` earlier within the last ``plateau_steps`` (docs/specimen.md)
+PLATEAU_GAIN = 0.9
+
+
+def ratio_plateaued(history: list[tuple[int, float]], window: int) -> bool:
+    """Whether the unbalanced-force ratio stopped falling: ``history`` is
+    [(step, ratio)] of the checks; True when it spans more than ``window`` steps and
+    the lowest ratio of the last ``window`` steps is not below ``PLATEAU_GAIN`` x the
+    lowest before them."""
+    if len(history) < 2 or history[-1][0] - history[0][0] <= window:
         return False
+    cut = history[-1][0] - window
+    before = min(r for s, r in history if s <= cut)
+    recent = min(r for s, r in history if s > cut)
+    return not recent < PLATEAU_GAIN * before
 
 
 def _set_friction(engine: DEMEngine, grains: float, walls: float) -> None:
@@ -673,7 +862,7 @@ def _scale_lid(engine: DEMEngine, factor: float) -> None:
     _set_lid(engine, factor * (engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]))
 
 
-def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> None:
+def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk, servo: bool | None = None) -> None:
     """Radius expansion of the ``growing`` grains to ``r_final`` [m] (the others keep
     their size): stages of (1 + eps) (:func:`growth_step`), each cycled until the
     overlaps are below the bound (at most ``stage_steps``); when they stay above it
@@ -682,6 +871,8 @@ def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> No
     state = engine.state
     current = float(np.min(state.radius[growing] / r_final[growing])) if growing.any() else 1.0
     eps = growth_step(r_final, growing, pk.growth_overlap_ratio)
+    start = runner.begin()
+    first = float("nan")
     while current < 1.0:
         current = min(1.0, current * (1.0 + eps))
         before = float(np.sum(state.radius**3))
@@ -697,9 +888,12 @@ def _grow(runner: "_Runner", r_final: np.ndarray, growing: np.ndarray, pk) -> No
             if measure.max_overlap_ratio(engine) <= pk.max_overlap_ratio:
                 break
         else:
-            if pk.lid_servo:  # jammed: the container grows with the solid volume
+            if (pk.lid_servo if servo is None else servo):  # jammed: the container grows
                 _scale_lid(engine, growth)
         runner.report("growth", current)
+        if first != first:
+            first = engine.unbalanced_force_ratio()
+    runner.end("growth", start, first, engine.unbalanced_force_ratio(), "criterion")
 
 
 def _place_for_deposition(radius, R, H, rng):
@@ -745,7 +939,7 @@ def _check_grains_inside(x, radius, R, H, overlap_ratio) -> None:
 
 
 def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, converged,
-            max_speed):
+            max_speed, overlap_bound=None, ended="budget"):
     s = engine.state
     R = spec.container_radius
     names = spec.grading.names
@@ -760,13 +954,18 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
     ratio = engine.unbalanced_force_ratio()
     by_fraction = measure.unbalanced_force_ratio_by_fraction(engine)
     note = ""
+    bound = overlap_bound or spec.packing.max_overlap_ratio
+    bound_key = ("confined_max_overlap_ratio" if overlap_bound is not None else "max_overlap_ratio")
     if not converged:
-        note = (f"stopped after sample.packing.max_steps = {spec.packing.max_steps}: "
+        why = {"plateau": (f"the ratio made no new low in sample.packing.plateau_steps = "
+                           f"{spec.packing.plateau_steps} steps"),
+               "budget": f"stopped after sample.packing.max_steps = {spec.packing.max_steps}"}
+        note = (f"{why.get(ended, why['budget'])}: "
                 f"unbalanced-force ratio ({spec.packing.unbalanced_force_measure}) "
                 f"{measure.equilibrium_ratio(engine, spec.packing.unbalanced_force_measure):.2e} "
                 f"(tolerance {spec.packing.unbalanced_force_tol:g}), "
-                f"max overlap {overlap:.2e} (bound {spec.packing.max_overlap_ratio:g})")
-        if overlap >= spec.packing.max_overlap_ratio:
+                f"max overlap {overlap:.2e} (sample.packing.{bound_key} = {bound:g})")
+        if overlap >= bound:
             note += ("; the overlaps stay large: the target porosity is too low for this "
                      "grading - raise sample.porosity or lower sample.packing.expansion_friction")
     return PackingReport(
@@ -781,7 +980,12 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
         initial_radius_scale=float(scale), packing_timestep=float(packing_dt),
         final_timestep=float(engine.dt), threads=int(numba.get_num_threads()),
         lid_removed=lid_removed, converged=bool(converged), note=note,
-        max_speed=max_speed,
+        max_speed=max_speed, preparation=spec.preparation,
+        locked_in_stress=measure.mean_stress(engine, R, h),
+        wall_normal_forces={w: float(engine.wall_normal_force(w))
+                            for w in engine.walls.names if engine.walls[w].active},
+        fines_share_by_band=measure.fines_share_profile(s.x, s.radius, h,
+                                                        spec.packing.porosity_bands).tolist(),
     )
 
 

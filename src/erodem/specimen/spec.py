@@ -249,6 +249,10 @@ class SampleSpec:
     packing : PackingParameters
     name : str
         Label written into the sample file.
+    preparation : str
+        ``"settled"`` (stress-free gravity deposition) or ``"confined"`` (the seed's:
+        grains generated through the whole height at the target porosity in the
+        closed container, cycled with the lid fixed); docs/specimen.md.
     """
 
     container_diameter: float
@@ -259,6 +263,7 @@ class SampleSpec:
     seed: int = 0
     packing: PackingParameters = field(default_factory=PackingParameters)
     name: str = ""
+    preparation: str = "settled"
 
     @property
     def container_radius(self) -> float:
@@ -281,6 +286,7 @@ class SampleSpec:
             "container": {"diameter": self.container_diameter, "height": self.container_height},
             "grading": [f.model_dump(exclude_none=True) for f in self.grading.fractions],
             "density": self.density, "porosity": self.porosity,
+            "preparation": self.preparation,
             "packing": dataclasses.asdict(self.packing)}}
         _checked(Scenario, doc, "").require("pack")
 
@@ -309,7 +315,8 @@ class SampleSpec:
             grading, porosity = s.grading_spec(), s.porosity
         spec = cls(container_diameter=diameter, container_height=height, grading=grading,
                    density=s.density, porosity=porosity, seed=scenario.seed,
-                   packing=PackingParameters.from_model(s.packing), name=scenario.name)
+                   packing=PackingParameters.from_model(s.packing), name=scenario.name,
+                   preparation=s.preparation)
         spec.validate()
         return spec
 
@@ -322,6 +329,7 @@ class SampleSpec:
             "density_kg_m3": self.density,
             "porosity": self.porosity,
             "grading": self.grading.to_dict(),
+            "preparation": self.preparation,
             "packing": dataclasses.asdict(self.packing),
         }
 
@@ -339,6 +347,8 @@ class SampleSpec:
             packing=PackingParameters(**{k: v for k, v in d["packing"].items()
                                          if k in _PACKING_FIELDS}),
             name=str(d.get("name", "")),
+            # files written before issue 14 were all settled
+            preparation=str(d.get("preparation", "settled")),
         )
 
 
