@@ -163,18 +163,6 @@ DEFAULT_PLATEAU_STEPS = 20_000
 DEFAULT_CONFINED_MAX_OVERLAP_RATIO = 0.15
 
 
-#: allowed values of sample.preparation (docs/specimen.md): "settled", stress-free
-#: gravity deposition; "confined", the seed's: generated through the whole height at
-#: the target porosity in the closed container, cycled with the lid fixed
-PREPARATIONS = ("settled", "confined")
-#: allowed values of sample.lid_at_seepage: the lid "removed" when seepage starts
-#: (the seed's open outlet) or kept "fixed" where the packing left it
-LID_AT_SEEPAGE = ("removed", "fixed")
-#: steps over which a packing stage's unbalanced-force ratio must reach a new low
-#: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log")
-DEFAULT_PLATEAU_STEPS = 20_000
-
-
 class Packing(_Section):
     """How the specimen is packed (deposition, fines grown in the voids, settling;
     docs/specimen.md). Every key has a default; see
