@@ -1,20 +1,29 @@
-"""Packing wall time of the reference specimens (issue 3).
+"""Packing wall time of the reference specimens (issues 3, 13 and 14).
 
-Packs the test model (Ø 20 x 40 mm, n0 = 0.35, 7.5 + 0.75 mm 4:1 by mass) and, with
-``--prototype``, the prototype (Ø 40 x 80 mm, n0 = 0.30), with the run's DEM settings
-(dt = 2e-7 s, E* = 1e8 Pa, kappa* = 1.25, mu = 0.5), and prints wall time, grain
-counts, porosity and the equilibrium figures. Timing includes placement and all
-cycling, not the first Numba compilation (a tiny specimen is packed first).
+Packs the specimens of the examples' scenarios - ``examples/test-model.toml`` (Ø 20 x
+40 mm, n0 = 0.35, 7,426 grains) and ``examples/prototype.toml`` (Ø 40 x 80 mm, n0 =
+0.30, ~64k grains) - with their ``[sample]`` (preparation included) and ``[dem]``
+settings, and prints the stage log (steps, simulated time, wall time, step, ratio at
+the first and last check, how each stage ended), the packing report, and one line per
+specimen::
 
-Each gravity stage gets ``--max-steps`` (default 150k, as examples/test-model.toml).
+    pack <name>: N grains, W s wall, T threads, criterion met: yes/no, porosity n
 
-usage: python benchmarks/pack_time.py [--prototype] [--threads 2] [--seed 1]
-                                      [--max-steps 150000] [-o DIR]
+Timing includes placement and all cycling, not the first Numba compilation (a tiny
+specimen is packed first). ``--preparation`` overrides the scenarios' (A/B of the two
+protocols); ``--max-wall S`` stops a specimen after S seconds of cycling and prints the
+stage rates measured so far (steps per second by stage), to project a long packing
+from a bounded run.
+
+usage: python benchmarks/pack_time.py [--cases test-model,prototype] [--threads 2]
+                                      [--preparation settled|confined] [--max-wall S]
+                                      [--set key=value ...] [-o DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -24,44 +33,110 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numba  # noqa: E402
 
+from erodem.config.scenario import load_scenario  # noqa: E402
 from erodem.specimen import DemSettings, Fraction, Grading, SampleSpec, generate  # noqa: E402
-from erodem.specimen.benchmark import prototype_spec, test_model_spec  # noqa: E402
 from erodem.specimen.io import save_specimen  # noqa: E402
+from erodem.specimen.spec import PackingParameters  # noqa: E402
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+#: case name -> scenario file
+CASES = {"test-model": EXAMPLES / "test-model.toml", "prototype": EXAMPLES / "prototype.toml"}
+
+
+class WallBudget(Exception):
+    """Raised from the progress callback when ``--max-wall`` is spent."""
+
+
+class StageClock:
+    """Progress callback: per-stage steps, simulated and wall time from the checks."""
+
+    def __init__(self, max_wall: float | None):
+        self.max_wall = max_wall
+        self.t0 = time.perf_counter()
+        self.rows: list[dict] = []
+
+    def __call__(self, ev) -> None:
+        now = time.perf_counter() - self.t0
+        if not self.rows or self.rows[-1]["stage"] != ev.stage:
+            self.rows.append({"stage": ev.stage, "steps0": ev.steps, "time0": ev.time, "wall0": now,
+                              "ratio0": ev.unbalanced_force_ratio})
+        row = self.rows[-1]
+        row.update(steps=ev.steps, time=ev.time, wall=now, ratio=ev.unbalanced_force_ratio, dt=ev.dt,
+                   overlap=ev.max_overlap_ratio)
+        if self.max_wall is not None and now > self.max_wall:
+            raise WallBudget
+
+    def table(self) -> str:
+        lines = []
+        for r in self.rows:
+            steps, wall = r["steps"] - r["steps0"], r["wall"] - r["wall0"]
+            rate = steps / wall if wall > 0 else float("nan")
+            lines.append(f"    {r['stage']:<11s} {steps:>9,d} steps {r['time'] - r['time0']:9.4f} s sim "
+                         f"{wall:8.1f} s wall ({rate:7.0f} steps/s) dt {r['dt']:.3g} s ratio "
+                         f"{r['ratio0']:.2e} -> {r['ratio']:.2e}, overlap {r['overlap']:.2e}")
+        return "\n".join(lines)
 
 
 def warm_up() -> None:
     """Compile the kernels on a tiny specimen (serial and parallel paths)."""
     g = Grading([Fraction.single(2e-3, 0.8), Fraction.single(1e-3, 0.2)])
-    generate(SampleSpec(0.01, 0.01, g, porosity=0.5, seed=0))
+    for prep in ("settled", "confined"):
+        generate(SampleSpec(0.01, 0.01, g, porosity=0.5, seed=0, preparation=prep,
+                            packing=PackingParameters(max_steps=2000, deposition_steps=2000)))
+
+
+def _value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False}.get(text.lower(), text)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--prototype", action="store_true", help="also pack the prototype")
-    ap.add_argument("--only-prototype", action="store_true")
+    ap.add_argument("--cases", default="test-model", help="comma-separated: " + ", ".join(CASES))
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--max-steps", type=int, default=150_000, help="budget per settling stage")
+    ap.add_argument("--preparation", choices=("settled", "confined"), default=None,
+                    help="override the scenario's sample.preparation")
+    ap.add_argument("--max-wall", type=float, default=None, help="stop each specimen after S s")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="override sample.packing keys")
+    ap.add_argument("--no-warm-up", action="store_true")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
     numba.set_num_threads(args.threads)
-    print(f"erodem pack_time: numba {numba.__version__}, {os.cpu_count()} CPUs, "
-          f"{args.threads} threads", flush=True)
-    warm_up()
-    cases = [] if args.only_prototype else [("test model", test_model_spec)]
-    if args.prototype or args.only_prototype:
-        cases.append(("prototype", prototype_spec))
-    for label, make in cases:
-        spec = make(seed=args.seed, max_steps=args.max_steps)
+    load = os.getloadavg()
+    print(f"erodem pack_time: numba {numba.__version__}, {os.cpu_count()} CPUs, {args.threads} "
+          f"threads, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}", flush=True)
+    if not args.no_warm_up:
+        warm_up()
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    for name in args.cases.split(","):
+        scenario = load_scenario(CASES[name], purpose="pack")
+        spec = SampleSpec.from_scenario(scenario)
+        packing = dataclasses.replace(spec.packing, **{k: _value(v) for k, v in overrides.items()})
+        spec = dataclasses.replace(spec, packing=packing,
+                                   preparation=args.preparation or spec.preparation)
+        dem = DemSettings.from_scenario(scenario.dem)
+        clock = StageClock(args.max_wall)
         t0 = time.perf_counter()
-        sp = generate(spec, dem=DemSettings())
+        try:
+            sp = generate(spec, dem=dem, progress=clock)
+        except WallBudget:
+            wall = time.perf_counter() - t0
+            print(f"\n== {name} ({spec.preparation}): stopped after {wall:.1f} s (--max-wall); "
+                  f"stages so far:\n{clock.table()}", flush=True)
+            continue
         wall = time.perf_counter() - t0
         r = sp.report
-        print(f"\n== {label}: {sum(r.counts.values()):,} grains, wall time {wall:.1f} s "
-              f"({wall / 60:.1f} min) ==", flush=True)
-        print(r.table(), flush=True)
+        print(f"\n== {name} ({spec.preparation}) ==\n{r.table()}", flush=True)
+        print("  stage rates (from the checks)\n" + clock.table(), flush=True)
+        print(f"pack {name}: {sp.state.n:,} grains, {wall:.1f} s wall, {r.threads} threads, "
+              f"criterion met: {'yes' if r.converged else 'no'}, porosity {r.porosity:.4f}", flush=True)
         if args.out:
-            save_specimen(sp, args.out / f"{spec.name}.specimen.h5")
+            save_specimen(sp, args.out / f"{name}-{spec.preparation}.specimen.h5")
     return 0
 
 

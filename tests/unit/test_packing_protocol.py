@@ -171,3 +171,32 @@ def test_bad_packing_parameters_name_the_field(table, words):
         PackingParameters.from_dict(table).validate()
     for w in words:
         assert w in str(err.value)
+
+
+def test_uniform_density_scaling_is_a_change_of_time_unit():
+    """Density x f, gravity / f (the true weight m g) and the step x sqrt(f) (the critical
+    step grows so): with Cundall local damping, which does not depend on the mass, every
+    step moves the grains exactly as before - the same number of steps for the same
+    rearrangement (docs/specimen.md, "What each lever saved"). Uniform density scaling
+    therefore saves no step in a quasi-static stage."""
+    f = 100.0
+    base = _pressed_engine()
+    x0 = base.state.x.copy()
+    runs, critical = [], []
+    for scale in (1.0, f):
+        s = base.state.copy()
+        s.density[:] *= scale
+        s.v[:] /= math.sqrt(scale)  # the same displacement per step
+        s.omega[:] /= math.sqrt(scale)
+        e = DEMEngine(s, WallSet.container(6e-3, 8e-3), LinearContactModel(effective_modulus=1e8),
+                      dt=1e-6 * math.sqrt(scale), local_damping=0.7,
+                      gravity=(0.0, 0.0, -9.81 / scale))
+        ContactHistory.capture(base).apply(e)
+        critical.append(e.critical_timestep().critical)
+        e.state.x[:, 2] += 1e-4  # a 0.1 mm drop: the grains fall and rearrange
+        e.run(3000)
+        runs.append(e.state.x.copy())
+    assert critical[1] == pytest.approx(math.sqrt(f) * critical[0], rel=1e-12)
+    moved = np.abs(runs[0] - x0).max()
+    assert moved > 1e-5
+    np.testing.assert_allclose(runs[1], runs[0], rtol=0.0, atol=1e-9 * moved)

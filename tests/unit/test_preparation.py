@@ -181,3 +181,4 @@ def test_ratio_plateau_needs_a_new_low_within_the_window():
     assert ratio_plateaued(edge, 20_000)
     edge[-1] = (20_500, PLATEAU_GAIN * 0.9999)
     assert not ratio_plateaued(edge, 20_000)
+

@@ -153,8 +153,10 @@ PREPARATIONS = ("settled", "confined")
 #: (the seed's open outlet) or kept "fixed" where the packing left it
 LID_AT_SEEPAGE = ("removed", "fixed")
 #: steps over which a packing stage's unbalanced-force ratio must reach a new low
-#: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log")
-DEFAULT_PLATEAU_STEPS = 20_000
+#: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log"):
+#: 20k cut the submerged stage of the 2 + 1 mm test specimen at a ratio of 2.5e-3,
+#: 50k let it reach 8.2e-5 (93.5k steps)
+DEFAULT_PLATEAU_STEPS = 50_000
 #: confined preparation: the largest overlap (/ smaller radius) its equilibrium allows.
 #: Holding a grading at a porosity below what it packs stress-free takes overlaps:
 #: measured largest 0.089 on the test model at n = 0.35 (99th percentile 0.026) and
@@ -209,6 +211,8 @@ class Packing(_Section):
     confined_max_overlap_ratio: OpenUnit = Field(
         DEFAULT_CONFINED_MAX_OVERLAP_RATIO,
         description="confined preparation: equilibrium's largest overlap / smaller radius below this [-]")
+    submerged_final: Flag = Field(False, description="settled preparation: take the lid off and settle "
+                                                     "the last stage under the submerged weight")
 
 
 class Sample(_Section):

@@ -47,7 +47,7 @@ from erodem.specimen.placement import fines_pass_skeleton, place, place_among, s
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 from erodem.threads import numba_threads
-from erodem.units import GRAVITY_M_S2
+from erodem.units import GRAVITY_M_S2, WATER_DENSITY_KG_M3
 
 # ------------------------------------------------------------------ estimates
 #: bytes per grain of ParticleState (12 arrays: 6 x 3 float64, 3 float64, int32, uint8, int64)
@@ -539,7 +539,19 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
     state.omega[:] = 0.0
     converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)
     lid_removed = False
-    if pk.remove_lid:
+    if pk.submerged_final:
+        # as the saturated, lidless run will load it: the lid off, the submerged weight,
+        # settled at the packing step, then at rest again at the run's step
+        engine.remove_wall("lid")
+        lid_removed = True
+        _set_gravity(engine, submerged_gravity_factor(spec.density))
+        runner.choose_timestep()
+        runner.settle("submerged", limit=pk.max_steps, plateau=True, check_overlap=True)
+        engine.dt = dem.timestep
+        state.v[:] = 0.0
+        state.omega[:] = 0.0
+        converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)
+    elif pk.remove_lid:
         engine.remove_wall("lid")
         lid_removed = True
         converged = runner.settle("lid", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)
@@ -664,6 +676,13 @@ def growth_step(radius: np.ndarray, growing: np.ndarray, overlap_ratio: float) -
     if not growing.all():
         worst = max(worst, rg.max() / radius[~growing].min())
     return overlap_ratio / worst
+
+
+def submerged_gravity_factor(density: float) -> float:
+    """(1 - rho_w / rho_s): the submerged weight / the dry weight of grains of
+    ``density`` [kg m-3] in water (``WATER_DENSITY_KG_M3``), the load a saturated
+    sample's contacts carry at rest."""
+    return 1.0 - WATER_DENSITY_KG_M3 / density
 
 
 def settling_gravity_factors(factor: float, stages: int) -> list[float]:
