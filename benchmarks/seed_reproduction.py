@@ -33,6 +33,8 @@ SPECIMENS = RUNS / "specimens"
 DOC = ROOT / "docs" / "seed-reproduction.md"
 
 PREPARATIONS = ("settled", "confined")
+#: preparation -> sample.lid_at_seepage (see scenario_doc)
+LID_AT_SEEPAGE = {"settled": "removed", "confined": "fixed"}
 #: force model -> coupling.pressure_gradient_force
 FORCE_MODELS = {"pgf": True, "drag-only": False}
 #: the seed's ramp: i = 1, 2, ... 8, 0.1 s each (SPEC section 9)
@@ -56,6 +58,10 @@ def scenario_doc(preparation: str, pgf: bool, duration: float) -> dict:
     doc["name"] = f"test model, seed ramp i = 1..8, {preparation}, pressure_gradient_force = {str(pgf).lower()}"
     doc["sample"].pop("file", None)
     doc["sample"]["preparation"] = preparation
+    # the confined specimen carries its locked-in stress (0.84 MPa on the bottom of the test
+    # model, 1,200 x its weight); with the lid taken off at the start of seepage it bursts
+    # (runaway overlap at 0.19 ms, the same with a fixed 2e-7 s step), so the lid stays
+    doc["sample"]["lid_at_seepage"] = LID_AT_SEEPAGE[preparation]
     doc["dem"]["timestep"] = "auto"
     doc["dem"].pop("threads", None)
     doc["fluid"].pop("timestep", None)
