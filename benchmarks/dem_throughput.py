@@ -10,9 +10,12 @@ Case (b): a dense bidisperse 7.5 mm / 0.75 mm packing, 4:1 by mass, in a 40 mm
 cylinder, E* = 1e9 Pa deformability stiffness (made by ``erodem.specimen`` and
 cached under ``benchmarks/.cache``).
 
-Timing starts after JIT warm-up and setup; it includes Verlet rebuilds.
+Timing starts after JIT warm-up and setup; it includes Verlet rebuilds. ``--skin`` sets the
+Verlet skin as a fraction of the smallest grain diameter (default: the engine's, 0.1, as the
+peers' scripts).
 
 usage: python benchmarks/dem_throughput.py [--case a|b|both] [--threads 1 2] [--steps 10000]
+       [--skin 0.1]
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ CASE_A_KAPPA = 1.25
 DT = 2.0e-7
 
 
-def case_a() -> DEMEngine:
+def case_a(skin_fraction: float | None = None) -> DEMEngine:
     data = read_lammps_sphere_data(PEERS / "packings" / "settled_40k.data")
     state = ParticleState.from_arrays(data.x, 0.5 * data.diameter, data.density, friction=0.5)
     # springs in series reproduce LAMMPS's single kn for grain-grain and grain-wall
@@ -53,20 +56,26 @@ def case_a() -> DEMEngine:
         wall_normal_stiffness=kg, wall_shear_stiffness=kg / CASE_A_KAPPA,
     )
     walls = WallSet.box(data.box_lo, data.box_hi, top=False, friction=0.5)
-    return DEMEngine(state, walls, model, dt=DT)
+    return DEMEngine(state, walls, model, dt=DT, skin=_skin(state, skin_fraction))
 
 
-def case_b() -> DEMEngine:
+def _skin(state: ParticleState, fraction: float | None) -> float | None:
+    """The skin [m] of ``fraction`` x the smallest diameter (None: the engine's default)."""
+    return None if fraction is None else fraction * 2.0 * float(state.radius.min())
+
+
+def case_b(skin_fraction: float | None = None) -> DEMEngine:
     from erodem.specimen import benchmark_bidisperse_packing
 
     state, walls = benchmark_bidisperse_packing(HERE / ".cache")
     model = LinearContactModel(effective_modulus=1.0e9, stiffness_ratio=1.25)
-    return DEMEngine(state, walls, model, dt=DT)
+    return DEMEngine(state, walls, model, dt=DT, skin=_skin(state, skin_fraction))
 
 
-def measure(make, threads: int, steps: int, warm: int) -> tuple[float, int, int]:
+def measure(make, threads: int, steps: int, warm: int,
+            skin_fraction: float | None = None) -> tuple[float, int, int]:
     numba.set_num_threads(threads)
-    engine = make()
+    engine = make(skin_fraction)
     engine.run(warm)
     r0 = engine.n_rebuilds
     t0 = time.perf_counter()
@@ -81,6 +90,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--steps", type=int, default=10_000)
     ap.add_argument("--warm", type=int, default=200)
+    ap.add_argument("--skin", type=float, default=None,
+                    help="Verlet skin / smallest diameter (default: the engine's)")
     args = ap.parse_args(argv)
     cases = {"a": case_a, "b": case_b}
     names = ["a", "b"] if args.case == "both" else [args.case]
@@ -88,7 +99,7 @@ def main(argv=None) -> int:
           f"{args.steps} timed steps after {args.warm} warm-up steps")
     for name in names:
         for t in args.threads:
-            rate, n, rebuilds = measure(cases[name], t, args.steps, args.warm)
+            rate, n, rebuilds = measure(cases[name], t, args.steps, args.warm, args.skin)
             print(f"case {name}: N = {n}, threads = {t}: {rate:.3e} particle-steps/s "
                   f"({rebuilds} list rebuilds)", flush=True)
     return 0

@@ -312,10 +312,10 @@ def linear_contact_force(
 # ------------------------------------------------------------- pointwise contact bodies
 # Scalars in, scalars out: no arrays, no allocation. The CPU kernels inline them; a CUDA
 # kernel can call them as device functions as they are (numba.cuda.jit(device=True)).
-@njit(cache=True)
-def pair_contact(params, dt,
-                 xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
-                 xj, yj, zj, rj, vxj, vyj, vzj, wxj, wyj, wzj, mj, muj,
+@njit(inline="always", cache=True)
+def pair_contact(params, dt, dx, dy, dz,
+                 ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
+                 rj, vxj, vyj, vzj, wxj, wyj, wzj, mj, muj,
                  kn, ks, sx, sy, sz):
     """The linear law on one ball-ball pair (i, j), from the two grains' state.
 
@@ -325,9 +325,12 @@ def pair_contact(params, dt,
         The dashpot ratios are read (``normal_damping``, ``shear_damping``).
     dt : float
         Time step [s].
-    xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui : float
-        Grain i: centre [m], radius [m], velocity [m s-1], spin [rad s-1], mass [kg],
-        friction [-]; the same for grain j.
+    dx, dy, dz : float
+        Centre of j minus centre of i [m].
+    ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui : float
+        Grain i: radius [m], velocity [m s-1], spin [rad s-1], mass [kg], friction [-];
+        the same for grain j. (Under 30 arguments: CPython passes more as one tuple,
+        which Numba cannot inline.)
     kn, ks : float
         The pair's normal and shear stiffness [N m-1].
     sx, sy, sz : float
@@ -349,9 +352,6 @@ def pair_contact(params, dt,
     sx, sy, sz : float
         Updated shear spring force on i [N].
     """
-    dx = xj - xi
-    dy = yj - yi
-    dz = zj - zi
     d2 = dx * dx + dy * dy + dz * dz
     rsum = ri + rj
     if d2 >= rsum * rsum:

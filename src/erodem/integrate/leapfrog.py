@@ -130,10 +130,10 @@ def pair_forces(ctl, params, grains, contacts, status):
                 j = col[p]
                 (touching, overlap, fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, fn,
                  sx, sy, sz) = pair_contact(
-                    params, dt, xi, yi, zi, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
-                    x[j, 0], x[j, 1], x[j, 2], radius[j], v[j, 0], v[j, 1], v[j, 2],
-                    omega[j, 0], omega[j, 1], omega[j, 2], mass[j], friction[j],
-                    pkn[p], pks[p], shear[p, 0], shear[p, 1], shear[p, 2],
+                    params, dt, x[j, 0] - xi, x[j, 1] - yi, x[j, 2] - zi,
+                    ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
+                    radius[j], v[j, 0], v[j, 1], v[j, 2], omega[j, 0], omega[j, 1], omega[j, 2],
+                    mass[j], friction[j], pkn[p], pks[p], shear[p, 0], shear[p, 1], shear[p, 2],
                 )
                 if not touching:
                     if phalf[p] != 0.0:
@@ -260,35 +260,22 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
             buf_t[c, i, 0] = 0.0
             buf_t[c, i, 1] = 0.0
             buf_t[c, i, 2] = 0.0
-        for w in range(nplanes + ncyl):
-            if w < nplanes:
-                if plane_active[w] == 0:
-                    continue
-                overlap, nx, ny, nz = plane_contact_geometry(
-                    x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],
-                    plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1],
-                    plane_normal[w, 2],
-                )
-                mu_w = plane_friction[w]
-                shear = plane_shear[w]
-                fn_w = plane_fn[w]
-            else:
-                k = w - nplanes
-                if cyl_active[k] == 0:
-                    continue
-                overlap, nx, ny, nz = cylinder_contact_geometry(
-                    x[i, 0], x[i, 1], ri, cyl_center[k, 0], cyl_center[k, 1], cyl_radius[k])
-                mu_w = cyl_friction[k]
-                shear = cyl_shear[k]
-                fn_w = cyl_fn[k]
+        for w in range(nplanes):
+            if plane_active[w] == 0:
+                continue
+            overlap, nx, ny, nz = plane_contact_geometry(
+                x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],
+                plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1], plane_normal[w, 2],
+            )
             if overlap <= 0.0:
-                # clear an opened contact's state (read first: most grains touch no wall,
-                # and a read costs less than rewriting zeros every step)
-                if fn_w[i] != 0.0 or shear[i, 0] != 0.0 or shear[i, 1] != 0.0 or shear[i, 2] != 0.0:
-                    shear[i, 0] = 0.0
-                    shear[i, 1] = 0.0
-                    shear[i, 2] = 0.0
-                    fn_w[i] = 0.0
+                # clear an opened contact (read first: most grains touch no wall, and a
+                # read costs less than writing zeros every step)
+                if (plane_fn[w, i] != 0.0 or plane_shear[w, i, 0] != 0.0
+                        or plane_shear[w, i, 1] != 0.0 or plane_shear[w, i, 2] != 0.0):
+                    plane_shear[w, i, 0] = 0.0
+                    plane_shear[w, i, 1] = 0.0
+                    plane_shear[w, i, 2] = 0.0
+                    plane_fn[w, i] = 0.0
                 continue
             if overlap > ri:
                 status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
@@ -297,12 +284,47 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
             gx, gy, gz, hx, hy, hz, fn, sx, sy, sz = wall_contact(
                 params, dt, overlap, nx, ny, nz, v[i, 0], v[i, 1], v[i, 2],
                 omega[i, 0], omega[i, 1], omega[i, 2], ri, mi, wkn[i], wks[i],
-                min(friction[i], mu_w), shear[i, 0], shear[i, 1], shear[i, 2],
+                min(friction[i], plane_friction[w]),
+                plane_shear[w, i, 0], plane_shear[w, i, 1], plane_shear[w, i, 2],
             )
-            shear[i, 0] = sx
-            shear[i, 1] = sy
-            shear[i, 2] = sz
-            fn_w[i] = fn
+            plane_shear[w, i, 0] = sx
+            plane_shear[w, i, 1] = sy
+            plane_shear[w, i, 2] = sz
+            plane_fn[w, i] = fn
+            fx += gx
+            fy += gy
+            fz += gz
+            tx += hx
+            ty += hy
+            tz += hz
+        for w in range(ncyl):
+            if cyl_active[w] == 0:
+                continue
+            overlap, nx, ny, nz = cylinder_contact_geometry(
+                x[i, 0], x[i, 1], ri, cyl_center[w, 0], cyl_center[w, 1], cyl_radius[w]
+            )
+            if overlap <= 0.0:
+                if (cyl_fn[w, i] != 0.0 or cyl_shear[w, i, 0] != 0.0
+                        or cyl_shear[w, i, 1] != 0.0 or cyl_shear[w, i, 2] != 0.0):
+                    cyl_shear[w, i, 0] = 0.0
+                    cyl_shear[w, i, 1] = 0.0
+                    cyl_shear[w, i, 2] = 0.0
+                    cyl_fn[w, i] = 0.0
+                continue
+            if overlap > ri:
+                status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
+                status[STATUS_INDEX] = i
+                status[STATUS_WALL] = nplanes + w
+            gx, gy, gz, hx, hy, hz, fn, sx, sy, sz = wall_contact(
+                params, dt, overlap, nx, ny, nz, v[i, 0], v[i, 1], v[i, 2],
+                omega[i, 0], omega[i, 1], omega[i, 2], ri, mi, wkn[i], wks[i],
+                min(friction[i], cyl_friction[w]),
+                cyl_shear[w, i, 0], cyl_shear[w, i, 1], cyl_shear[w, i, 2],
+            )
+            cyl_shear[w, i, 0] = sx
+            cyl_shear[w, i, 1] = sy
+            cyl_shear[w, i, 2] = sz
+            cyl_fn[w, i] = fn
             fx += gx
             fy += gy
             fz += gz
