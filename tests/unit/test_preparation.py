@@ -87,7 +87,8 @@ def test_confined_locks_stress_in_and_reports_it(confined):
                 + r.wall_normal_forces["cylinder"] * R) / (3.0 * math.pi * R**2 * H)
     assert r.locked_in_stress == pytest.approx(boundary, rel=STRESS_BALANCE_RTOL)
     assert "locked-in stress" in r.table() and "fines share" in r.table()
-    assert [st["name"] for st in r.stages] == ["growth", "relax", "confined", "final"]
+    # skeleton growth, fines growth, relax, confined, final
+    assert [st["name"] for st in r.stages] == ["growth", "growth", "relax", "confined", "final"]
 
 
 def test_confined_report_survives_the_sample_file(confined, tmp_path):

@@ -72,6 +72,9 @@ THROUGHPUT_PER_THREAD = 4.4e6
 #: steps a specimen typically takes (deposition, compaction 200k, staged settling and
 #: the final cycles), measured with the test model (608,300)
 TYPICAL_PACKING_STEPS = 610_000
+#: steps the confined preparation typically takes (growth, relax, confined and final
+#: stages), measured with the test model (28,200: 25,200 of them growth) and rounded up
+TYPICAL_CONFINED_STEPS = 40_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
 #: with the servo, the lid is lifted this many largest-grain diameters above the
@@ -151,7 +154,8 @@ def estimate(spec: SampleSpec, *, threads: int | None = None) -> Estimate:
     per_grain = (STATE_BYTES_PER_GRAIN + ENGINE_BYTES_PER_GRAIN
                  + threads * THREAD_BUFFER_BYTES_PER_GRAIN + PAIRS_PER_GRAIN * BYTES_PER_PAIR)
     memory = int(MEMORY_SAFETY_FACTOR * per_grain * n)
-    seconds = TYPICAL_PACKING_STEPS * n / (THROUGHPUT_PER_THREAD * threads)
+    steps = TYPICAL_CONFINED_STEPS if spec.preparation == "confined" else TYPICAL_PACKING_STEPS
+    seconds = steps * n / (THROUGHPUT_PER_THREAD * threads)
     return Estimate(counts, memory, available_memory_bytes(), seconds, threads)
 
 
@@ -567,33 +571,56 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
 
 
 def _generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
-    """The seed's preparation (SPEC section 2; the seed's section 3.2): every grain
+    """The seed's preparation (SPEC section 2; the seed's section 3.2): the grains
     placed homogeneously through the whole closed container at ``initial_radius_scale``
-    (lower while it does not fit), grown together to its final radius by radius
-    expansion (:func:`_grow`, each stage's overlap bounded by ``growth_overlap_ratio``,
-    gravity off, at ``expansion_friction``), then cycled under g at the run's friction
-    and stiffness with the lid fixed at the container height until the equilibrium
-    criterion holds. The solid volume fills the closed container at the target
+    (lower while they do not fit) and grown to their final radii by radius expansion
+    (:func:`_grow`, each stage's overlap bounded by ``growth_overlap_ratio``, gravity
+    off, at ``expansion_friction``) - the skeleton first, then the fines in the space
+    it leaves - relaxed, then cycled under g at the run's friction and stiffness with
+    the lid fixed at the container height until the equilibrium criterion holds. The solid volume fills the closed container at the target
     porosity, whatever stress that locks in (reported: mean stress, wall forces)."""
     pk = spec.packing
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     R, H = spec.container_radius, spec.container_height
     d, frac = spec.grading.draw(spec.solid_volume, rng)
+    phases = growth_phases(0.5 * d)
+    order = np.concatenate([np.nonzero(p)[0] for p in phases])  # skeleton first
+    d, frac = d[order], frac[order]
+    n_skeleton = int(phases[0].sum())
     r_final = 0.5 * d
-    x, scale = _place_scaled(r_final, R, H, pk.initial_radius_scale, pk.placement_retry_factor, rng)
-    state = ParticleState.from_arrays(x, r_final * scale, spec.density,
-                                      friction=pk.expansion_friction, fraction=frac)
+    # 1. the skeleton (all but the finest size group) placed through the closed container
+    #    and grown to its final size, gravity off, frictionless; 2. the fines placed in
+    #    the space it leaves, spread through all of it, and grown there. Grown together,
+    #    a fine caught between two coarse grains that close in on each other is crushed
+    #    (the prototype at n0 = 0.30: a runaway overlap of 0.5 x the fine's radius at the
+    #    end of the growth)
+    x, scale = _place_scaled(r_final[:n_skeleton], R, H, pk.initial_radius_scale,
+                             pk.placement_retry_factor, rng)
+    state = ParticleState.from_arrays(x, r_final[:n_skeleton] * scale, spec.density,
+                                      friction=pk.expansion_friction, fraction=frac[:n_skeleton])
     walls = WallSet.container(spec.container_diameter, H, friction=pk.expansion_friction)
     model = LinearContactModel(effective_modulus=dem.effective_modulus,
                                stiffness_ratio=dem.stiffness_ratio)
     engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
     runner = _Runner(engine, dem.timestep, pk, progress)
-    # 1. radius expansion of every grain together, gravity off, in the closed container
     _set_gravity(engine, 0.0)
     runner.gravity_factor = 0.0
     runner.choose_timestep()
-    _grow(runner, r_final, np.ones(state.n, dtype=bool), pk, servo=False)
+    _grow(runner, r_final[:n_skeleton], np.ones(state.n, dtype=bool), pk, servo=False)
+    if n_skeleton < r_final.size:
+        state.v[:] = 0.0
+        state.omega[:] = 0.0
+        xf, scale_f = _place_scaled(r_final[n_skeleton:], R, H, pk.initial_radius_scale,
+                                    pk.placement_retry_factor, rng, fixed=(state.x, state.radius))
+        scale = min(scale, scale_f)
+        engine.add_grains(ParticleState.from_arrays(xf, r_final[n_skeleton:] * scale_f, spec.density,
+                                                    friction=pk.expansion_friction,
+                                                    fraction=frac[n_skeleton:]))
+        growing = np.zeros(state.n, dtype=bool)
+        growing[n_skeleton:] = True
+        runner.choose_timestep()
+        _grow(runner, r_final, growing, pk, servo=False)
     # the grown grains relax frictionless at their final size, gravity still off: the
     # growth stages leave too little time for the rearrangements that spread the
     # packing's stress (until the ratio is at the tolerance or stops falling)
