@@ -159,8 +159,8 @@ LID_AT_SEEPAGE = ("removed", "fixed")
 DEFAULT_PLATEAU_STEPS = 50_000
 #: confined preparation: the largest overlap (/ smaller radius) its equilibrium allows.
 #: Holding a grading at a porosity below what it packs stress-free takes overlaps:
-#: measured largest 0.094 on the test model at n = 0.35 and 0.11 on the 2 + 1 mm
-#: test specimen at n = 0.40 (99th percentile 0.057); 0.15 keeps margin below the
+#: measured largest 0.094 on the test model at n = 0.35, 0.017 on the 2 + 1 mm test
+#: specimen at n = 0.40, 0.072 on the prototype at n = 0.30; 0.15 keeps margin below the
 #: engine's runaway bound (0.5) (docs/specimen.md, "Confined")
 DEFAULT_CONFINED_MAX_OVERLAP_RATIO = 0.15
 

@@ -621,10 +621,13 @@ def _generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen
         growing[n_skeleton:] = True
         runner.choose_timestep()
         _grow(runner, r_final, growing, pk, servo=False)
-    # the grown grains relax frictionless at their final size, gravity still off: the
-    # growth stages leave too little time for the rearrangements that spread the
-    # packing's stress (until the ratio is at the tolerance or stops falling)
-    runner.settle("relax", limit=pk.max_steps, gravity_factor=0.0, check_overlap=False, plateau=True)
+    # the grown grains relax frictionless at their final size, gravity still off, to a
+    # rough rest (deposition_unbalanced_force_tol) before friction and gravity come on:
+    # the growth stages end at their overlap bound, not at rest (the prototype's relax
+    # to 1e-4 stalled at 4e-4 after 56k steps, 71 % of its packing time, and the
+    # confined stage after it met the criterion within 1,000 steps)
+    runner.settle("relax", limit=pk.max_steps, gravity_factor=0.0, check_overlap=False, plateau=True,
+                  tol=pk.deposition_unbalanced_force_tol)
     growth_steps = engine.steps
     # 2. cycled under g at the run's friction, the lid fixed, to the criterion
     _set_friction(engine, dem.friction, dem.wall_friction)
