@@ -1,6 +1,12 @@
-r"""Specimen generation: skeleton deposition, fines grown in its voids, settling.
+r"""Specimen generation, two preparations (``SampleSpec.preparation``, docs/specimen.md).
 
-Method (docs/specimen.md):
+**Confined** (the seed's, :func:`_generate_confined`): the skeleton placed through the
+whole closed container and grown by radius expansion, the fines placed in the space it
+leaves and grown there (gravity off, frictionless), relaxed, then cycled under g at the
+run's friction with the lid fixed until the equilibrium criterion holds; the target
+porosity is met by construction and the locked-in stress reported.
+
+**Settled** (stress-free gravity deposition):
 
 1. **Grains.** The grain count is set by the target porosity n0,
    V_solid = (1 - n0) pi R^2 H; each fraction gets the grains whose volume is
@@ -20,7 +26,11 @@ Method (docs/specimen.md):
    g, each stage to the equilibrium criterion (the unbalanced-force ratio of
    ``unbalanced_force_measure``, the largest overlap) or its budget.
 5. **At rest.** The lid set on the surface, velocities zeroed, ``final_steps`` at the
-   run's own step and the criterion checked again; optionally the lid removed.
+   run's own step and the criterion checked again; optionally the lid removed, or
+   (``submerged_final``) removed and the sample settled under its submerged weight.
+
+Every stage is logged (:class:`StageRecord`) and ends at its criterion, when its ratio
+stalls (:func:`ratio_plateaued`) or at its budget.
 
 Same seed => bit-identical specimen on the same machine and Numba thread count (the
 placement uses one ``numpy.random.Generator``; the kernels sum in a fixed order).
