@@ -268,14 +268,12 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
                 plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1], plane_normal[w, 2],
             )
             if overlap <= 0.0:
-                # clear an opened contact (read first: most grains touch no wall, and a
-                # read costs less than writing zeros every step)
-                if (plane_fn[w, i] != 0.0 or plane_shear[w, i, 0] != 0.0
-                        or plane_shear[w, i, 1] != 0.0 or plane_shear[w, i, 2] != 0.0):
-                    plane_shear[w, i, 0] = 0.0
-                    plane_shear[w, i, 1] = 0.0
-                    plane_shear[w, i, 2] = 0.0
-                    plane_fn[w, i] = 0.0
+                # clear the state of an open contact (unconditional stores: testing it
+                # first measured 8 % slower on a dilute, wall-bounded run)
+                plane_shear[w, i, 0] = 0.0
+                plane_shear[w, i, 1] = 0.0
+                plane_shear[w, i, 2] = 0.0
+                plane_fn[w, i] = 0.0
                 continue
             if overlap > ri:
                 status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
@@ -304,12 +302,10 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
                 x[i, 0], x[i, 1], ri, cyl_center[w, 0], cyl_center[w, 1], cyl_radius[w]
             )
             if overlap <= 0.0:
-                if (cyl_fn[w, i] != 0.0 or cyl_shear[w, i, 0] != 0.0
-                        or cyl_shear[w, i, 1] != 0.0 or cyl_shear[w, i, 2] != 0.0):
-                    cyl_shear[w, i, 0] = 0.0
-                    cyl_shear[w, i, 1] = 0.0
-                    cyl_shear[w, i, 2] = 0.0
-                    cyl_fn[w, i] = 0.0
+                cyl_shear[w, i, 0] = 0.0
+                cyl_shear[w, i, 1] = 0.0
+                cyl_shear[w, i, 2] = 0.0
+                cyl_fn[w, i] = 0.0
                 continue
             if overlap > ri:
                 status[STATUS_BLOWUP] = BLOWUP_WALL_ESCAPE
