@@ -201,3 +201,19 @@ def test_blow_up_stops_with_diagnosis_and_keeps_outputs(tmp_path):
     data = json.loads((tmp_path / "summary.json").read_text())
     assert data["status"].startswith("failed")
     assert (tmp_path / "timeseries.csv").read_text().count("\n") >= 2  # header + rows so far
+
+
+def test_a_ramp_run_reports_only_the_steps_it_applied(tmp_path):
+    """A ramp of two steps over the whole duration: the last row (at t = duration) carries the
+    second step's gradient, not the third's i(duration), and the summary has exactly two steps."""
+    sc, text = _scenario()
+    period = DURATION / 4
+    text = text.replace('gradient = { kind = "constant", value = 3.0 }',
+                        f'gradient = {{ kind = "steps", start = 1.0, step = 1.0, period = {period} }}').replace(
+        f"duration = {DURATION}", f"duration = {2 * period}")
+    assert "steps" in text
+    summary = Simulation(parse_scenario_text(text), tmp_path, scenario_text=text,
+                         specimen=_lattice_specimen()).run(progress=False)
+    series = read_series(tmp_path / "timeseries.csv")
+    assert series["gradient"][-1] == 2.0
+    assert [st["gradient"] for st in summary["stages"]] == [1.0, 2.0]

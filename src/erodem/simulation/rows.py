@@ -91,7 +91,10 @@ class SeriesRows:
         n_cells = model.porosity if fields is not None else _initial_cell_porosity(model)
         mid = grid.inside_volume[:, :, self.middle_layer]
         row = {
-            "time": eng.time, "gradient": model.gradient_at(eng.time),
+            # the gradient the grains felt up to now: the last exchange's (at the end of a
+            # ramp step, the next step's value i(t) has not been applied yet)
+            "time": eng.time,
+            "gradient": model.last.gradient if model.last is not None else model.gradient_at(eng.time),
             "outlet_velocity": model.outlet_velocity if fields is not None else 0.0,
             "inlet_velocity": (fields.inlet_flux / grid.container_area) if fields is not None else 0.0,
             "porosity_region_1": por[0], "porosity_region_2": por[1], "porosity_region_3": por[2],
