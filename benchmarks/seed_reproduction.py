@@ -7,7 +7,8 @@ i = 1, 2, ... 8 for 0.1 s each, with the automatic DEM step. The scenarios are w
 ``benchmarks/seed_reproduction/`` (committed); the runs go to ``runs/seed-reproduction/``
 (one folder each, checkpointed every 10 ms). A second call resumes what is unfinished and
 skips what is done, so the study can span sessions; ``--only`` picks variants, ``--report``
-only rewrites docs/seed-reproduction.md from the runs there are.
+only rewrites docs/seed-reproduction.md from the runs there are (with the reading written by
+hand in ``benchmarks/seed_reproduction/READING.md``).
 
 usage: python benchmarks/seed_reproduction.py [--only settled-pgf ...] [--threads 2] [--report]
                                               [--duration 0.8]
@@ -158,6 +159,7 @@ def variant_section(name: str) -> str:
     summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
     ends = _at_step_ends(s, RAMP["period"], 8)
     stages = {round(st["gradient"], 9): st["stage"] for st in summary.get("stages", [])}
+    stages.pop(round(RAMP["start"] + 8 * RAMP["step"], 9), None)  # a step never applied (before b60aa1f)
     lines = [f"### {name}", ""]
     status = summary.get("status", "running or interrupted (resume with the script)")
     lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {RAMP_DURATION_S} s; "
@@ -176,11 +178,16 @@ def variant_section(name: str) -> str:
               " outlet velocity [m/s] | fastest tracked coarse / fine [m/s] |", "|---|---|---|---|---|---|---|"]
     coarse = [k for k in s if k.startswith("speed_C")]
     fine = [k for k in s if k.startswith("speed_F")]
+    def fastest(columns, lo, hi):
+        values = [v for c in columns for v in s[c][lo:hi] if v == v]  # NaN: not tracked, or gone
+        return max(values, default=float("nan"))
+
     for k, i in enumerate(ends):
-        g = s["gradient"][i]
+        # the step's own gradient (runs before b60aa1f labelled the row at a step's end with
+        # the next step's i(t))
+        g = RAMP["start"] + k * RAMP["step"]
         lo = ends[k - 1] + 1 if k else 0
-        vc = max((max(s[c][lo:i + 1]) for c in coarse), default=float("nan"))
-        vf = max((max(s[c][lo:i + 1]) for c in fine), default=float("nan"))
+        vc, vf = fastest(coarse, lo, i + 1), fastest(fine, lo, i + 1)
         lines.append(
             f"| {g:g} | {stages.get(round(g, 9), '-')} | {s['mass_loss_percent'][i]:.3g} / "
             f"{s['mass_loss_fine_percent'][i]:.3g} / {s['mass_loss_coarse_percent'][i]:.3g} | "
@@ -255,7 +262,8 @@ def main(argv=None) -> int:
         for name, prep, _ in variants(args.only):
             specimen = specimen_for(prep, paths[name], args.threads)
             run_variant(name, paths[name], specimen)
-    print(f"wrote {write_report()}")
+    reading = SCENARIOS / "READING.md"
+    print(f"wrote {write_report(reading.read_text() if reading.exists() else '')}")
     return 0
 
 
