@@ -18,7 +18,7 @@ from erodem.io.outputs import read_series
 from erodem.simulation import COLUMNS, DEFAULT_SCENARIO, Simulation
 from erodem.state import ParticleState, grain_field
 
-DURATION = 2e-3  # s: 100 exchanges of 100 DEM steps
+DURATION = 2e-3  # s: 100 exchanges of the fluid step 2e-5 s
 #: issue 16: a run of duration T ends at T to this relative error
 EXACT_TIME_RTOL = 1e-15
 
@@ -192,8 +192,9 @@ def test_blow_up_stops_with_diagnosis_and_keeps_outputs(tmp_path):
     from erodem.simulation import RunError
 
     sc, text = _scenario()
-    text = text.replace("timestep = 2e-7", "timestep = 2e-5\nforce_timestep = true").replace(
-        "interval = 100", "interval = 1")
+    text = text.replace('timestep = "auto"', "timestep = 2e-5\nforce_timestep = true").replace(
+        "[loading]", "[coupling]\ninterval = 1\n\n[loading]")
+    assert "force_timestep = true" in text and "interval = 1\n" in text
     sc = parse_scenario_text(text)
     sim = Simulation(sc, tmp_path, scenario_text=text, specimen=_lattice_specimen())
     with pytest.raises(RunError, match="runaway overlap|passed through wall|non-finite"):

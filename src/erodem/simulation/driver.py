@@ -52,7 +52,7 @@ porosity = 0.40
 packing = { max_steps = 60000 }
 
 [dem]
-timestep = 2e-7
+timestep = "auto"
 effective_modulus = 1e8
 stiffness_ratio = 1.25
 friction = 0.5
@@ -62,9 +62,6 @@ wall_friction = 0.5
 cell_size = 4e-3
 headroom = 0.008
 porosity_method = "exact"
-
-[coupling]
-interval = 100
 
 [loading]
 gradient = { kind = "constant", value = 2.0 }
