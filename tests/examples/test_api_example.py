@@ -24,5 +24,6 @@ def test_api_example_runs_and_checks(tmp_path):
                  "run/scenario.resolved.toml"):
         assert (out / name).exists(), name
     series = read_series(out / "run" / "timeseries.csv")
-    # the stepwise load of the smoke scenario (steps of 1 ms): i = 1, 2, and 3 at t = 2 ms
-    np.testing.assert_array_equal(np.unique(series["gradient"]), [1.0, 2.0, 3.0])
+    # the stepwise load of the smoke scenario (steps of 1 ms over 2 ms): i = 1 and 2; the row at
+    # t = 2 ms carries the gradient the grains felt (2), not i(2 ms) = 3, which was never applied
+    np.testing.assert_array_equal(np.unique(series["gradient"]), [1.0, 2.0])
