@@ -424,7 +424,8 @@ class DEMEngine:
         walls = bundles.Walls(
             plane_point=pp, plane_normal=pn, plane_friction=pf, plane_active=pa,
             plane_shear=g.plane_shear, plane_fn=g.plane_fn, cyl_center=cc, cyl_radius=cr,
-            cyl_friction=cf, cyl_active=ca, cyl_shear=g.cyl_shear, cyl_fn=g.cyl_fn)
+            cyl_friction=cf, cyl_active=ca, cyl_shear=g.cyl_shear, cyl_fn=g.cyl_fn,
+            plane_pass_radius=self.walls.plane_pass_radius())
         fluid = bundles.Fluid(
             f_ext=g.f_ext, u=g.fluid_u, porosity=g.fluid_n, drag=g.drag, drag_beta=g.drag_beta,
             density=self.fluid_density, viscosity=self.fluid_viscosity)
@@ -652,6 +653,20 @@ class DEMEngine:
             if w.name == name:
                 self.cyl_shear[k] = 0.0
                 self.cyl_fn[k] = 0.0
+
+    def screen_wall(self, name: str, pass_radius: float) -> None:
+        """Make plane ``name`` a screen: grains of radius below ``pass_radius`` [m] pass
+        through it (their contact history with it is dropped), larger ones rest on it."""
+        if not pass_radius >= 0.0:
+            raise ValueError(f"pass_radius = {pass_radius!r}; must be >= 0 m")
+        for k, w in enumerate(self.walls.planes):
+            if w.name == name:
+                w.passes_below = float(pass_radius)
+                small = self.state.radius < pass_radius
+                self.plane_shear[k, small] = 0.0
+                self.plane_fn[k, small] = 0.0
+                return
+        raise KeyError(f"no plane named {name!r}; planes: {[w.name for w in self.walls.planes]}")
 
     def wall_normal_force(self, name: str) -> float:
         """Sum of the normal contact forces the grains exert on a wall [N]."""

@@ -150,8 +150,10 @@ class Container(_Section):
 #: the target porosity in the closed container, cycled with the lid fixed
 PREPARATIONS = ("settled", "confined")
 #: allowed values of sample.lid_at_seepage: the lid "removed" when seepage starts
-#: (the seed's open outlet) or kept "fixed" where the packing left it
-LID_AT_SEEPAGE = ("removed", "fixed")
+#: (the seed's open outlet), kept "fixed" where the packing left it, or made a "screen"
+#: there (a mesh: grains finer than sample.screen_opening pass and leave, the coarser rest
+#: on it; docs/specimen.md)
+LID_AT_SEEPAGE = ("removed", "fixed", "screen")
 #: steps over which a packing stage's unbalanced-force ratio must reach a new low
 #: (0.9 x the previous) or the stage ends as stalled (docs/specimen.md, "Stage log"):
 #: 20k cut the submerged stage of the 2 + 1 mm test specimen at a ratio of 2.5e-3,
@@ -228,7 +230,10 @@ class Sample(_Section):
         "settled", description="settled (stress-free gravity deposition) or confined (the seed's: "
                                "at the target porosity in the closed container, lid fixed)")
     lid_at_seepage: choice(*LID_AT_SEEPAGE) = Field(
-        "removed", description="the lid when seepage starts: removed (open outlet) or fixed")
+        "removed", description="the lid when seepage starts: removed (open outlet), fixed, or a screen")
+    screen_opening: Length | None = Field(
+        None, description='[m] with lid_at_seepage = "screen": grains of smaller diameter pass; default '
+                          "the geometric mean of the two sizes around the grading's widest gap")
     packing: Packing = Packing()
 
     @field_validator("grading")

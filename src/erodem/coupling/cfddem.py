@@ -306,6 +306,9 @@ class CoupledModel:
     porosity_filter_time : float, optional
         Time constant [s] of the first-order low-pass filter on the porosity the fluid sees
         (default :data:`DEFAULT_POROSITY_FILTER_TIME_S`; 0: no filter).
+    erosion_height : float, optional
+        Height [m] at which a grain's centre counts as having left (default ``grid.z_outlet``;
+        a screen lid's plane with ``sample.lid_at_seepage = "screen"``).
     pressure_gradient_force : bool
         ``True`` (default, SPEC section 4): a grain feels ``-V grad p'`` besides drag and
         buoyancy. ``False``, the seed-comparison variant: drag and buoyancy ``-rho_f V g``
@@ -332,6 +335,7 @@ class CoupledModel:
         drag: str = "di_felice",
         porosity_rate: str = "implicit",
         porosity_filter_time: float | None = None,
+        erosion_height: float | None = None,
         pressure_gradient_force: bool = True,
     ) -> None:
         if porosity_rate not in POROSITY_RATES:
@@ -346,6 +350,9 @@ class CoupledModel:
         if not isinstance(pressure_gradient_force, (bool, np.bool_)):
             raise ValueError(f"pressure_gradient_force = {pressure_gradient_force!r}; must be True or False")
         self.pressure_gradient_force = bool(pressure_gradient_force)
+        #: grains whose centre reaches this height [m] leave and are counted as eroded: the
+        #: fluid outlet ``grid.z_outlet`` by default, a screen lid's plane with one
+        self.erosion_height = float(grid.z_outlet if erosion_height is None else erosion_height)
         self.engine = engine
         self.grid = grid
         self.solver = solver if solver is not None else PorousFlowSolver(grid)
@@ -468,13 +475,13 @@ class CoupledModel:
 
     # ------------------------------------------------------------ the loop
     def remove_eroded(self) -> int:
-        """Remove grains whose centre is at or above ``grid.z_outlet`` and book them.
+        """Remove grains whose centre is at or above :attr:`erosion_height` and book them.
 
         Returns the number removed. The per-grain mapping buffers are re-sized at the next
         mapping (the weights are rebuilt for the new grain count).
         """
         s = self.engine.state
-        mask = s.x[:, 2] >= self.grid.z_outlet
+        mask = s.x[:, 2] >= self.erosion_height
         if not mask.any():
             return 0
         gone = self.engine.remove_grains(mask)

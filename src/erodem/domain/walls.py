@@ -26,6 +26,8 @@ class Plane:
     friction: float = DEFAULT_FRICTION
     name: str = "plane"
     active: bool = True
+    #: grains of radius below this [m] pass through the plane (a screen; 0: none pass)
+    passes_below: float = 0.0
 
 
 @dataclass
@@ -100,6 +102,10 @@ class WallSet:
     @property
     def names(self) -> list[str]:
         return [w.name for w in self.planes + self.cylinders]
+
+    def plane_pass_radius(self) -> np.ndarray:
+        """Per plane, the radius [m] below which grains pass through it (0: a solid wall)."""
+        return np.array([w.passes_below for w in self.planes], dtype=np.float64)
 
     def plane_arrays(self):
         """(point[Wp,3], normal[Wp,3], friction[Wp], active[Wp]) for kernels."""

@@ -98,6 +98,8 @@ class Walls(NamedTuple):
     cyl_active: np.ndarray
     cyl_shear: np.ndarray
     cyl_fn: np.ndarray
+    #: per plane, the radius [m] below which grains pass through it (a screen; 0: none), float64[Wp]
+    plane_pass_radius: np.ndarray
 
 
 class Fluid(NamedTuple):

@@ -208,6 +208,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
     plane_normal = walls.plane_normal
     plane_friction = walls.plane_friction
     plane_active = walls.plane_active
+    plane_pass = walls.plane_pass_radius
     plane_shear = walls.plane_shear
     plane_fn = walls.plane_fn
     cyl_center = walls.cyl_center
@@ -261,7 +262,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
             buf_t[c, i, 1] = 0.0
             buf_t[c, i, 2] = 0.0
         for w in range(nplanes):
-            if plane_active[w] == 0:
+            if plane_active[w] == 0 or ri < plane_pass[w]:  # off, or a screen this grain passes
                 continue
             overlap, nx, ny, nz = plane_contact_geometry(
                 x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],

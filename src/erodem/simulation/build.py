@@ -97,6 +97,11 @@ def build_model(scenario: Scenario, specimen):
                        threads=sc.dem.threads, force_timestep=sc.dem.force_timestep)
     if getattr(specimen, "contacts", None) is not None:
         specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
+    erosion_height = None
+    if "lid" in walls.names and sc.sample.lid_at_seepage == "screen":
+        opening = sc.sample.screen_opening or screen_opening_of(state)
+        engine.screen_wall("lid", 0.5 * opening)
+        erosion_height = float(walls["lid"].point[2])  # what passes the screen has left the sample
     if sc.auto_timestep:  # dt_f / k under the bound of the specimen's contacts (docs/dem.md)
         engine.set_auto_timestep(sc.dem.timestep_safety, quantum=sc.fluid_timestep)
     cyl = walls.cylinders[0]
@@ -115,8 +120,22 @@ def build_model(scenario: Scenario, specimen):
                          method=sc.fluid.porosity_method, drag=sc.coupling.drag,
                          porosity_rate=sc.coupling.porosity_rate,
                          porosity_filter_time=sc.coupling.porosity_filter_time,
-                         pressure_gradient_force=sc.coupling.pressure_gradient_force)
+                         pressure_gradient_force=sc.coupling.pressure_gradient_force,
+                         erosion_height=erosion_height)
     return model, geometry
+
+
+def screen_opening_of(state) -> float:
+    """The default screen opening [m]: the geometric mean of the two grain diameters around
+    the widest gap between the fractions' sizes (7.5 / 0.75 mm: 2.37 mm), so that the
+    finer fractions pass and the coarser rest on the screen."""
+    sizes = sorted({float(2.0 * state.radius[state.fraction == f].max()) for f in np.unique(state.fraction)})
+    if len(sizes) < 2:
+        raise ScenarioError('sample.lid_at_seepage = "screen": the specimen has one fraction, so no '
+                            "default opening; give sample.screen_opening [m]")
+    ratios = [b / a for a, b in zip(sizes[:-1], sizes[1:])]
+    k = int(np.argmax(ratios))
+    return float(np.sqrt(sizes[k] * sizes[k + 1]))
 
 
 def exchange_count(duration: float, fluid_dt: float) -> int:
