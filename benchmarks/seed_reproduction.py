@@ -35,7 +35,7 @@ DOC = ROOT / "docs" / "seed-reproduction.md"
 
 PREPARATIONS = ("settled", "confined")
 #: preparation -> sample.lid_at_seepage (see scenario_doc)
-LID_AT_SEEPAGE = {"settled": "removed", "confined": "fixed"}
+LID_AT_SEEPAGE = {"settled": "removed", "confined": "screen"}
 #: force model -> coupling.pressure_gradient_force
 FORCE_MODELS = {"pgf": True, "drag-only": False}
 #: the seed's ramp: i = 1, 2, ... 8, 0.1 s each (SPEC section 9)
@@ -59,9 +59,10 @@ def scenario_doc(preparation: str, pgf: bool, duration: float) -> dict:
     doc["name"] = f"test model, seed ramp i = 1..8, {preparation}, pressure_gradient_force = {str(pgf).lower()}"
     doc["sample"].pop("file", None)
     doc["sample"]["preparation"] = preparation
-    # the confined specimen carries its locked-in stress (0.84 MPa on the bottom of the test
-    # model, 1,200 x its weight); with the lid taken off at the start of seepage it bursts
-    # (runaway overlap at 0.19 ms, the same with a fixed 2e-7 s step), so the lid stays
+    # the confined specimen carries its locked-in stress (1.04 MPa in the test model, 255 N
+    # on the bottom, 1,200 x its weight); with the lid taken off at the start of seepage it
+    # bursts (runaway overlap at 0.19-0.30 ms, the same with a fixed 2e-7 s step), so the lid
+    # stays, as a screen that passes the fines (docs/specimen.md, "The screen lid")
     doc["sample"]["lid_at_seepage"] = LID_AT_SEEPAGE[preparation]
     doc["dem"]["timestep"] = "auto"
     doc["dem"].pop("threads", None)
