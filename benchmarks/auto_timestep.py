@@ -15,7 +15,6 @@ DEM steps; exit status 1 if a series fails.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
@@ -77,12 +76,6 @@ def _run(name: str, doc: dict, runs: Path, specimen: str | None) -> Path:
     return run_dir
 
 
-def _series(run: Path) -> dict[str, np.ndarray]:
-    with open(run / "timeseries.csv") as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
-
-
 def _rms(a: dict, b: dict, column: str) -> float:
     ta, tb = np.round(a["time"], 9), np.round(b["time"], 9)
     t = np.intersect1d(ta, tb)
@@ -105,7 +98,9 @@ def main(argv=None) -> int:
     numba.set_num_threads(args.threads)
     doc = tomllib.loads(args.scenario.read_text())
     dirs = {name: _run(name, d, args.runs, args.specimen) for name, d in _variants(doc).items()}
-    s = {name: _series(d) for name, d in dirs.items()}
+    from erodem.io.outputs import read_series
+
+    s = {name: read_series(d / "timeseries.csv") for name, d in dirs.items()}
     summaries = {name: json.loads((d / "summary.json").read_text()) for name, d in dirs.items()}
     print(f"{args.scenario.name}: auto against fixed, replicate scatter from a {PERTURBATION:g} perturbation")
     print(f"{'series':>20} {'auto-fixed':>11} {'scatter fixed':>14} {'scatter auto':>13} {'ratio':>6}")

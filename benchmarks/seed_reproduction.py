@@ -17,7 +17,6 @@ usage: python benchmarks/seed_reproduction.py [--only settled-pgf ...] [--thread
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
@@ -133,12 +132,6 @@ def run_variant(name: str, scenario_path: Path, specimen: Path) -> dict | None:
 
 
 # ------------------------------------------------------------------ the report
-def _series(run_dir: Path) -> dict[str, list[float]]:
-    with open(run_dir / "timeseries.csv") as f:
-        rows = list(csv.DictReader(f))
-    return {k: [float(r[k]) if r[k] not in ("", None) else float("nan") for r in rows] for k in rows[0]}
-
-
 def _at_step_ends(series: dict, period: float, n_steps: int) -> list[int]:
     """Row index of the last row of each gradient step."""
     t = series["time"]
@@ -156,7 +149,9 @@ def variant_section(name: str) -> str:
     run_dir = RUNS / name
     if not (run_dir / "timeseries.csv").exists():
         return f"### {name}\n\nNot run yet.\n"
-    s = _series(run_dir)
+    from erodem.io.outputs import read_series
+
+    s = read_series(run_dir / "timeseries.csv")
     summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
     ends = _at_step_ends(s, RAMP["period"], 8)
     stages = {round(st["gradient"], 9): st["stage"] for st in summary.get("stages", [])}

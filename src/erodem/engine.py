@@ -310,6 +310,9 @@ class DEMEngine:
         self._mass = None
         self._stiffness_of = None
         self._chunks_of = None
+        #: (list, critical step of its possible contacts [s]): the automatic step's bound,
+        #: assessed once per list (at the start and at each rebuild)
+        self._possible_critical = None
         if timestep_check:
             #: (list, dt) that passed the time-step check: checked once per list and step
             self._checked = None
@@ -547,7 +550,9 @@ class DEMEngine:
         auto = self.auto_timestep
         if auto is None:
             return 1
-        critical = self.critical_timestep(possible=True).critical
+        if self._possible_critical is None or self._possible_critical[0] is not self.neighbors:
+            self._possible_critical = (self.neighbors, self.critical_timestep(possible=True).critical)
+        critical = self._possible_critical[1]
         if not math.isfinite(critical):  # no grain can move: keep the step
             self._checked = (self.neighbors, self.dt)
             return 1
