@@ -231,7 +231,7 @@ HEAVE_ELASTIC_FRACTION = 0.1
 HEAVE_HOP_FRACTION = 0.5
 
 
-def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
+def _heave_run(ratio, water_cells=0, pressure_gradient_force=True, bed_share=1.0, load_s=HEAVE_LOAD_S):
     """Settle a uniform bed, then load it at i = ratio x i_c; returns (i_c, rise [m]).
 
     The bed: 8 layers of 2.5 mm grains in vertical columns on a triangular lattice (no
@@ -250,10 +250,15 @@ def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     ``water_cells`` clear-water cells above the bed (the cell gradient is each face's
     half-cell gradient, so the soil cell reads -p_in / H with them too); without the
     pressure-gradient force the returned i_c is the variant's (G_s - 1)(1 - n) / n.
+
+    ``bed_share`` < 1 puts the bed top inside the one cell: the cell is height / bed_share
+    tall, the rest of it clear water up to the outlet, and its grains are mapped at the
+    mixed cell's porosity, not the bed's (issue 14 item 6).
     """
     height = HEAVE_LAYERS * HEAVE_D
-    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=height,
-                     headroom=water_cells * height, n_lateral=1)  # fmt: skip
+    cell = height / bed_share
+    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=cell,
+                     headroom=cell - height + water_cells * cell, n_lateral=1)  # fmt: skip
     assert grid.nz == 1 + water_cells
     x = _column_lattice(HEAVE_R, height, HEAVE_D, gap=0.01, triangular=True)
     state = ParticleState.from_arrays(x, 0.5 * HEAVE_D, RHO_S, friction=0.5)
@@ -268,7 +273,8 @@ def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     i_c = (RHO_S / RHO_F - 1.0) * (1.0 - porosity)
     if not pressure_gradient_force:
         i_c /= porosity  # drag alone carries n i rho_f g per unit volume
-    assert model.porosity[0, 0, 0] == pytest.approx(porosity, rel=1e-12)
+    cell_porosity = 1.0 - state.volume.sum() / (grid.container_area * cell)
+    assert model.porosity[0, 0, 0] == pytest.approx(cell_porosity, rel=1e-12)
     top = state.x[:, 2] > height - HEAVE_D
     z_top0 = state.x[top, 2].mean()
     engine.local_damping = 0.0
@@ -278,7 +284,7 @@ def _heave_run(ratio, water_cells=0, pressure_gradient_force=True):
     def track(m):
         peak[0] = max(peak[0], m.state.x[top, 2].mean() - z_top0)
 
-    model.advance(HEAVE_LOAD_S, callback=track)
+    model.advance(load_s, callback=track)
     return i_c, state.x[top, 2].mean() - z_top0, peak[0]
 
 
@@ -304,6 +310,30 @@ def test_terzaghi_heave_with_clear_water_above(ratio):
     if ratio < 1.0:
         assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE
         assert peak < HEAVE_HOP_FRACTION * HEAVE_RISE
+    else:
+        assert rise > HEAVE_RISE
+
+
+#: the bed fills this share of its one cell (issue 14 item 6: a one-cell bed whose top lies
+#: inside the cell; the cell's porosity 1 - 0.6 (1 - n) = 0.77 against the bed's n = 0.615)
+INSIDE_CELL_BED_SHARE = 0.6
+#: the load step sets the top hopping longer there: at 0.9 i_c its rise is 42 / 21 / 0.9 um
+#: after 0.04 / 0.08 / 0.16 s, peak 60 um (a bounded, decaying oscillation; face-aligned bed:
+#: 3.0 um after 0.04 s, peak 9.4 um); at 1.1 i_c it is 963 um after 0.04 s and rising
+INSIDE_CELL_LOAD_S = 0.16
+
+
+@pytest.mark.parametrize("ratio", [1.0 - HEAVE_TOL, 1.0 + HEAVE_TOL])
+def test_terzaghi_heave_with_the_bed_top_inside_its_cell(ratio):
+    """A one-cell bed whose top lies inside the cell (60 % of it soil, the rest water)
+    heaves at the bed's own i_c = (G_s - 1)(1 - n) +- 10 %, n the bed's porosity, not the
+    mixed cell's: the cell's own Darcy gradient carries all the head lost in it, and with the
+    pressure-gradient force the grains take drag + pressure force = p_in A whatever porosity
+    they are mapped at (docs/fluid.md section 2.5)."""
+    i_c, rise, peak = _heave_run(ratio, bed_share=INSIDE_CELL_BED_SHARE, load_s=INSIDE_CELL_LOAD_S)
+    if ratio < 1.0:
+        assert abs(rise) < HEAVE_ELASTIC_FRACTION * HEAVE_RISE  # back at rest
+        assert peak < HEAVE_RISE  # it never reached the heave mark
     else:
         assert rise > HEAVE_RISE
 
