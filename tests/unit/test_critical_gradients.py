@@ -26,11 +26,12 @@ QUIET_SPEED = 1e-5  # m/s, 1/100 of the coarse threshold, 1/500 of the fine one
 POROSITY = 0.30
 
 
-def _series(gradients, migrating=(), skeleton=(), heave=()):
+def _series(gradients, migrating=(), skeleton=(), heave=(), coarse_moving=(), off_darcy=()):
     """Rows of steps at ``gradients``; fines migrate (loss 10 x fines_rise per step, speed 2 x
     fine_speed) in the steps ``migrating``, the coarse move (2 x coarse_speed) and the outlet
     leaves Darcy (1.5 x) in ``skeleton``, the porosity rises by 2 x heave_porosity over each
-    step in ``heave`` (from the run's first row)."""
+    step in ``heave`` (from the run's first row); ``coarse_moving`` and ``off_darcy``: only
+    the coarse move, only the outlet leaves Darcy."""
     g, loss, fl, out, por, sc, sf = [], 0.0, [], [], [], [], []
     porosity = POROSITY
     for k, gi in enumerate(gradients):
@@ -39,11 +40,11 @@ def _series(gradients, migrating=(), skeleton=(), heave=()):
             if k in migrating:
                 loss += 10.0 * TH.fines_rise / ROWS
             fl.append(loss)
-            out.append(1e-3 * gi * (1.5 if k in skeleton else 1.0))
+            out.append(1e-3 * gi * (1.5 if k in skeleton or k in off_darcy else 1.0))
             if k in heave:
                 porosity += 2.0 * TH.heave_porosity / ROWS
             por.append(porosity)
-            sc.append(2.0 * TH.coarse_speed if k in skeleton else QUIET_SPEED)
+            sc.append(2.0 * TH.coarse_speed if k in skeleton or k in coarse_moving else QUIET_SPEED)
             sf.append(2.0 * TH.fine_speed if k in migrating else QUIET_SPEED)
     return {"gradient": np.array(g), "mass_loss_fine_percent": np.array(fl),
             "outlet_velocity": np.array(out), "porosity_mean": np.array(por),
@@ -77,6 +78,23 @@ def test_heave_at_the_first_step_is_reported_as_such():
     c = conclude(_series(RAMP[:3], heave=range(3)))
     assert c.headline.startswith("heave at the first step (i = 1)")
     assert c.steps[0].stage == "overall heave"
+
+
+def test_skeleton_needs_both_coarse_motion_and_a_departure_from_darcy():
+    """SPEC section 8: the skeleton deforms where the coarse grains move *and* the outlet
+    velocity leaves the Darcy trend. Coarse grains rearranging at step 3 in a Darcy flow, or a
+    flow that leaves the trend as fines migrate through a still skeleton (step 4), is not
+    skeleton deformation; both together at step 5 are. On the two steps the trend is fitted
+    on no departure can be told, and coarse motion alone counts there."""
+    c = conclude(_series(RAMP, migrating=range(1, 8), coarse_moving=[2], off_darcy=[3],
+                         skeleton=range(4, 8)))
+    assert (c.skeleton_deformation.status, c.skeleton_deformation.gradient) == (RESOLVED, 5.0)
+    assert (c.initiation.status, c.initiation.gradient) == (RESOLVED, 2.0)
+    assert [s.stage for s in c.steps[:5]] == ["consolidation"] + ["fine-particle loss"] * 3 + [
+        "skeleton loosening"]
+    assert conclude(_series(RAMP, coarse_moving=range(2, 8))).skeleton_deformation.status == NOT_REACHED
+    assert conclude(_series(RAMP, off_darcy=range(2, 8))).skeleton_deformation.status == NOT_REACHED
+    assert conclude(_series(RAMP, coarse_moving=[1])).skeleton_deformation.status == RESOLVED
 
 
 def test_nothing_happens():

@@ -8,10 +8,16 @@ All thresholds are explicit fields of :class:`StageThresholds`.
   the fine loss of the first step (surface grains) by ``fines_rise`` percentage
   points, or the mean fine speed exceeds ``fine_speed`` [m/s].
 - **skeleton-deformation (critical) gradient**: the lowest gradient at which the
-  coarse skeleton moves (mean tracked coarse speed above ``coarse_speed``), the
+  coarse skeleton moves (mean tracked coarse speed above ``coarse_speed``) *and* the
   outlet velocity departs from the linear Darcy trend by more than ``darcy_departure``
-  (relative), the trend being fitted through the origin on the first steps, or the bed
-  expands (mean porosity up by more than ``expansion_porosity``).
+  (relative), the trend being fitted through the origin on the first steps (SPEC section
+  8: both), or at which the bed expands (mean porosity up by more than
+  ``expansion_porosity``: a skeleton that takes more room has deformed, whatever the
+  tracked grains show). After the steps the trend is fitted on, either sign alone is not
+  enough: coarse grains also move when a specimen rearranges under a gradient step, and
+  the outlet velocity also leaves the trend when migrating fines open or clog the pores
+  of a standing skeleton. On the fitted steps themselves no departure can be told (a run
+  at one gradient is its own trend), so the coarse motion alone decides there.
 - **stage per step** (first that applies, in order of severity): overall heave (mean
   porosity increase > ``heave_porosity``), volume expansion (> ``expansion_porosity``),
   skeleton loosening (coarse moving), fine-particle loss (fines migrating),
@@ -222,8 +228,10 @@ def _classify(series, th):
         dpor = float(por[grp[-1]] - por[0])
         migrating = (loss - first_step_loss > th.fines_rise and len(steps) > 0) or fspeed > th.fine_speed
         darcy_off = v_darcy > 0 and abs(v_end - v_darcy) / v_darcy > th.darcy_departure
-        # a bed that expands has a moving skeleton, whatever the tracked grains show
-        skeleton = cspeed > th.coarse_speed or darcy_off or dpor > th.expansion_porosity
+        # SPEC section 8: the skeleton moves and the flow leaves Darcy; a bed that expands
+        # has a deformed skeleton, whatever the tracked grains show
+        fitted = len(steps) < len(fit)  # a step the trend is fitted on: no departure to tell
+        skeleton = (cspeed > th.coarse_speed and (darcy_off or fitted)) or dpor > th.expansion_porosity
         if dpor > th.heave_porosity:
             stage = "overall heave"
         elif dpor > th.expansion_porosity:
