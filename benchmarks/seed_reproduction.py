@@ -145,6 +145,35 @@ def _at_step_ends(series: dict, period: float, n_steps: int) -> list[int]:
     return out
 
 
+def skeleton_porosity_from_snapshots(run_dir: Path, times):
+    """``skeleton_porosity_mean`` of a run written before that column existed: the coarse
+    skeleton's porosity in the three measurement regions at each snapshot (every 0.05 s,
+    so at every step end), given to each row from the snapshot nearest in time."""
+    import h5py
+    import numpy as np
+
+    from erodem.monitors import MeasurementSpheres
+    from erodem.specimen.io import load_specimen
+
+    spec = load_specimen(run_dir / "specimen.h5")
+    cyl, bottom = spec.walls["cylinder"], spec.walls["bottom"]
+    regions = MeasurementSpheres.for_container((float(cyl.center[0]), float(cyl.center[1])), float(cyl.radius),
+                                               float(bottom.point[2]), float(spec.report.sample_height))
+    r0 = spec.state.radius
+    fine_fraction = np.unique(spec.state.fraction)[
+        int(np.argmin([r0[spec.state.fraction == f].mean() for f in np.unique(spec.state.fraction)]))]
+    snap_t, snap_n = [], []
+    for path in sorted((run_dir / "snapshots").glob("snapshot_*.h5")):
+        with h5py.File(path, "r") as f:
+            g = f["grains"]
+            coarse = g["fraction"][()] != fine_fraction
+            snap_t.append(float(f.attrs["time [s]"]))
+            snap_n.append(float(np.mean(regions.porosity(g["position"][()][coarse], g["radius"][()][coarse]))))
+    snap_t, snap_n = np.array(snap_t), np.array(snap_n)
+    nearest = np.abs(np.asarray(times)[:, None] - snap_t[None, :]).argmin(axis=1)
+    return snap_n[nearest]
+
+
 def variant_section(name: str) -> str:
     run_dir = RUNS / name
     if not (run_dir / "timeseries.csv").exists():
@@ -154,24 +183,33 @@ def variant_section(name: str) -> str:
     s = read_series(run_dir / "timeseries.csv")
     summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
     ends = _at_step_ends(s, RAMP["period"], 8)
-    stages = {round(st["gradient"], 9): st["stage"] for st in summary.get("stages", [])}
+    # the conclusion with today's classifier, from the series (a run's summary.json holds the
+    # one of the erodem that ran it)
+    import numpy as np
+
+    from erodem.report.critical import conclude
+
+    series = {k: np.asarray(v, float) for k, v in s.items()}
+    if "skeleton_porosity_mean" not in series:
+        series["skeleton_porosity_mean"] = skeleton_porosity_from_snapshots(run_dir, series["time"])
+    conclusion = conclude(series)
+    stages = {round(st.gradient, 9): st.stage for st in conclusion.steps}
     stages.pop(round(RAMP["start"] + 8 * RAMP["step"], 9), None)  # a step never applied (before b60aa1f)
     lines = [f"### {name}", ""]
     status = summary.get("status", "running or interrupted (resume with the script)")
     lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {RAMP_DURATION_S} s; "
                  f"grains {int(s['n_grains'][0])} at the start.")
+    lines.append(f"Initiation gradient: **{conclusion.initiation.describe()}**; skeleton-deformation "
+                 f"gradient: **{conclusion.skeleton_deformation.describe()}** (seed: "
+                 f"{SEED['initiation_gradient']:g} / {SEED['skeleton_deformation_gradient']:g}).")
     if summary:
-        crit = summary.get("critical_gradients") or {}
-        ini = crit.get("initiation", {}).get("description", summary.get("initiation_gradient"))
-        ske = crit.get("skeleton_deformation", {}).get("description", summary.get("skeleton_deformation_gradient"))
-        lines.append(f"Initiation gradient: **{ini}**; skeleton-deformation gradient: **{ske}** "
-                     f"(seed: {SEED['initiation_gradient']:g} / {SEED['skeleton_deformation_gradient']:g}).")
         step = summary.get("dem_timestep", {})
         if step:
             lines.append(f"DEM step: {json.dumps(step)}; DEM steps {summary.get('dem_steps')}, wall "
                          f"{summary.get('wall_time_s', 0) / 60:.1f} min.")
     lines += ["", "| i | stage | mass loss % (total / fines / coarse) | porosity regions 1 / 2 / 3 | mean porosity |"
-              " outlet velocity [m/s] | fastest tracked coarse / fine [m/s] |", "|---|---|---|---|---|---|---|"]
+              " skeleton porosity | outlet velocity [m/s] | fastest tracked coarse / fine [m/s] |",
+              "|---|---|---|---|---|---|---|---|"]
     coarse = [k for k in s if k.startswith("speed_C")]
     fine = [k for k in s if k.startswith("speed_F")]
     def fastest(columns, lo, hi):
@@ -188,7 +226,8 @@ def variant_section(name: str) -> str:
             f"| {g:g} | {stages.get(round(g, 9), '-')} | {s['mass_loss_percent'][i]:.3g} / "
             f"{s['mass_loss_fine_percent'][i]:.3g} / {s['mass_loss_coarse_percent'][i]:.3g} | "
             f"{s['porosity_region_1'][i]:.3f} / {s['porosity_region_2'][i]:.3f} / {s['porosity_region_3'][i]:.3f} | "
-            f"{s['porosity_mean'][i]:.3f} | {s['outlet_velocity'][i]:.3g} | {vc:.3g} / {vf:.3g} |")
+            f"{s['porosity_mean'][i]:.3f} | {series['skeleton_porosity_mean'][i]:.3f} | "
+            f"{s['outlet_velocity'][i]:.3g} | {vc:.3g} / {vf:.3g} |")
     return "\n".join(lines) + "\n"
 
 

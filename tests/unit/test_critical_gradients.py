@@ -97,6 +97,24 @@ def test_skeleton_needs_both_coarse_motion_and_a_departure_from_darcy():
     assert conclude(_series(RAMP, coarse_moving=[1])).skeleton_deformation.status == RESOLVED
 
 
+def test_fines_leaving_a_standing_skeleton_is_not_expansion():
+    """A suffusing specimen: fines migrate and leave from step 2 on, the porosity of the
+    regions rises by 2 x heave_porosity per step (their solid leaves), the skeleton's own
+    porosity stays. The classifier reads the skeleton's (fine-particle loss, skeleton not
+    reached); a series without that column falls back on the bulk porosity (heave)."""
+    series = _series(RAMP, migrating=range(1, 8), heave=range(1, 8))
+    series["skeleton_porosity_mean"] = np.full_like(series["porosity_mean"], POROSITY + 0.1)
+    c = conclude(series)
+    assert {s.stage for s in c.steps[1:]} == {"fine-particle loss"}
+    assert c.skeleton_deformation.status == NOT_REACHED and c.initiation.gradient == 2.0
+    # the skeleton expanding from step 6 on is seen on its own porosity
+    series["skeleton_porosity_mean"][5 * ROWS:] += 2.0 * TH.heave_porosity
+    c = conclude(series)
+    assert c.skeleton_deformation.gradient == 6.0 and c.steps[5].stage == "overall heave"
+    del series["skeleton_porosity_mean"]
+    assert conclude(series).steps[1].stage == "overall heave"
+
+
 def test_nothing_happens():
     c = conclude(_series(RAMP))
     for crit in (c.initiation, c.skeleton_deformation):

@@ -13,13 +13,13 @@ All thresholds are explicit fields of :class:`StageThresholds`.
   (relative), the trend being fitted through the origin on the first steps (SPEC section
   8: both), or at which the bed expands (mean porosity up by more than
   ``expansion_porosity``: a skeleton that takes more room has deformed, whatever the
-  tracked grains show). After the steps the trend is fitted on, either sign alone is not
+  tracked grains show; measured on the skeleton's own porosity, :func:`expansion_column`). After the steps the trend is fitted on, either sign alone is not
   enough: coarse grains also move when a specimen rearranges under a gradient step, and
   the outlet velocity also leaves the trend when migrating fines open or clog the pores
   of a standing skeleton. On the fitted steps themselves no departure can be told (a run
   at one gradient is its own trend), so the coarse motion alone decides there.
 - **stage per step** (first that applies, in order of severity): overall heave (mean
-  porosity increase > ``heave_porosity``), volume expansion (> ``expansion_porosity``),
+  skeleton porosity increase > ``heave_porosity``), volume expansion (> ``expansion_porosity``),
   skeleton loosening (coarse moving), fine-particle loss (fines migrating),
   consolidation (porosity decreasing or unchanged).
 
@@ -186,7 +186,7 @@ def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageTh
     """Group the rows by applied gradient and classify each group.
 
     ``series`` needs ``gradient``, ``mass_loss_fine_percent``, ``outlet_velocity``,
-    ``porosity_mean`` and the speed columns ``speed_C*``, ``speed_F*`` (NaN allowed).
+    ``skeleton_porosity_mean`` (or ``porosity_mean``: :func:`expansion_column`) and the speed columns ``speed_C*``, ``speed_F*`` (NaN allowed).
     Returns (steps, initiation_gradient, critical_gradient), each gradient where the run
     resolves it (:func:`conclude`), else ``None``.
     """
@@ -204,7 +204,7 @@ def _classify(series, th):
     groups = np.split(np.arange(g.size), cuts)
     fine_loss = np.asarray(series["mass_loss_fine_percent"], float)
     outlet = np.asarray(series["outlet_velocity"], float)
-    por = np.asarray(series["porosity_mean"], float)
+    por = np.asarray(series[expansion_column(series)], float)
     coarse = _mean_speed(series, "speed_C")
     fine = _mean_speed(series, "speed_F")
     # Darcy trend through the origin from the first steps' end velocities
@@ -248,6 +248,15 @@ def _classify(series, th):
             critical = len(steps)
         steps.append(StepSummary(gi, loss, fspeed, cspeed, v_end, v_darcy, dpor, stage))
     return steps, initiation, critical
+
+
+def expansion_column(series) -> str:
+    """The column the bed's expansion is measured on: ``skeleton_porosity_mean`` (the coarse
+    skeleton's porosity in the three regions) where the series has it, else ``porosity_mean``
+    (runs before it was added), which also rises as fines leave: a suffusing specimen that
+    loses 40 % of its 20 % fines gains ~0.05 of porosity with a skeleton that stands still."""
+    col = "skeleton_porosity_mean"
+    return col if col in series and np.all(np.isfinite(np.asarray(series[col], float))) else "porosity_mean"
 
 
 def _mean_speed(series, prefix):

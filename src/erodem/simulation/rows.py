@@ -20,7 +20,7 @@ from erodem.simulation.errors import RunError
 BASE_COLUMNS = [
     "time", "gradient", "outlet_velocity", "inlet_velocity",
     "porosity_region_1", "porosity_region_2", "porosity_region_3", "porosity_mean",
-    "porosity_middle_cells", "cell_porosity_1", "cell_porosity_2", "cell_porosity_3",
+    "skeleton_porosity_mean", "porosity_middle_cells", "cell_porosity_1", "cell_porosity_2", "cell_porosity_3",
     "seepage_velocity_1", "seepage_velocity_2", "seepage_velocity_3",
     "mass_loss_percent", "mass_loss_coarse_percent", "mass_loss_fine_percent",
     "n_grains", "n_eroded", "n_contacts", "coordination_number", "mean_normal_force", "max_normal_force",
@@ -99,6 +99,9 @@ class SeriesRows:
             "inlet_velocity": (fields.inlet_flux / grid.container_area) if fields is not None else 0.0,
             "porosity_region_1": por[0], "porosity_region_2": por[1], "porosity_region_3": por[2],
             "porosity_mean": float(np.mean(por)),
+            # the same regions with the coarse skeleton's solid only: it changes when the
+            # skeleton moves, not when fines leave (report/critical.py's expansion measure)
+            "skeleton_porosity_mean": float(np.mean(self.regions.porosity(s.x[~is_fine], s.radius[~is_fine]))),
             "porosity_middle_cells": float((n_cells[:, :, self.middle_layer] * mid).sum() / mid.sum()),
             "mass_loss_percent": _loss(m.sum(), self.initial_mass),
             "mass_loss_coarse_percent": _loss(m[~is_fine].sum(), self.initial_mass_coarse),
