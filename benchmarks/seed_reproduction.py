@@ -45,8 +45,18 @@ SEED = {"initiation_gradient": 2.0, "skeleton_deformation_gradient": 4.0, "grain
         "grains_prototype": 41031}
 
 
+#: diagnostic variants, run only when named with --only: name -> (preparation, force model
+#: pressure_gradient_force, scenario overrides by table, simulated seconds). Frictionless
+#: walls test whether the narrow tube's wall friction (7.5 mm grains in Ø 20 mm) is what holds
+#: the settled bed above Terzaghi's gradient.
+DIAGNOSTICS = {
+    "settled-pgf-frictionless-walls": ("settled", True, {"dem": {"wall_friction": 0.0}}, 0.4),
+}
+
+
 def variants(only=None) -> list[tuple[str, str, bool]]:
     out = [(f"{p}-{f}", p, pgf) for p in PREPARATIONS for f, pgf in FORCE_MODELS.items()]
+    out += [(name, prep, pgf) for name, (prep, pgf, _, _) in DIAGNOSTICS.items() if only and name in only]
     return [v for v in out if not only or v[0] in only]
 
 
@@ -79,11 +89,18 @@ def write_scenarios(duration: float) -> dict[str, Path]:
 
     SCENARIOS.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, prep, pgf in variants():
+    for name, prep, pgf in variants(list(DIAGNOSTICS) + [v[0] for v in variants()]):
         path = SCENARIOS / f"{name}.toml"
         if not path.exists():  # written once: a resumed study keeps its scenarios
+            doc = scenario_doc(prep, pgf, duration)
+            if name in DIAGNOSTICS:
+                _, _, overrides, seconds = DIAGNOSTICS[name]
+                for table, values in overrides.items():
+                    doc[table].update(values)
+                doc["loading"]["duration"] = seconds
+                doc["name"] += f", diagnostic: {overrides}"
             path.write_text("# issue 14 item 3: written by benchmarks/seed_reproduction.py; run it there.\n"
-                            + dumps(scenario_doc(prep, pgf, duration)))
+                            + dumps(doc))
         paths[name] = path
     return paths
 
@@ -277,6 +294,10 @@ def write_report(reading: str = "") -> Path:
               "The SPEC's sizes at the SPEC's porosities give more grains than the seed reports. The "
               "last three columns are what would give the seed's count, each alone:", "", grain_counts()]
     parts += ["## Variants", ""] + [variant_section(name) for name, _, _ in variants()]
+    ran = [name for name in DIAGNOSTICS if (RUNS / name / "timeseries.csv").exists()]
+    if ran:
+        parts += ["## Diagnostics", "", "Variants that test one part of the reading (the script's "
+                  "`DIAGNOSTICS`; run with `--only NAME`).", ""] + [variant_section(name) for name in ran]
     DOC.write_text("\n".join(parts))
     return DOC
 
