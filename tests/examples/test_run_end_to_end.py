@@ -54,12 +54,14 @@ def _lattice_specimen(state_class=ParticleState, escapees=0):
 
 
 def _scenario(gradient=3.0):
-    text = DEFAULT_SCENARIO.replace("value = 2.0", f"value = {gradient}").replace(
-        "duration = 0.04", f"duration = {DURATION}").replace(
+    text = DEFAULT_SCENARIO.replace('{ kind = "steps", start = 0.1, step = 0.2, period = 0.1 }',
+                                    f'{{ kind = "constant", value = {gradient} }}').replace(
+        "duration = 0.5", f"duration = {DURATION}").replace(
         "\ninterval = 1e-3", "\ninterval = 2e-4").replace(
-        "snapshot_interval = 1e-2", "snapshot_interval = 1e-3").replace(
-        "checkpoint_interval = 1e-2", "checkpoint_interval = 1e-3")
+        "snapshot_interval = 2e-2", "snapshot_interval = 1e-3").replace(
+        "checkpoint_interval = 2e-2", "checkpoint_interval = 1e-3")
     assert f"duration = {DURATION}" in text and "\ninterval = 2e-4" in text
+    assert f"value = {gradient}" in text and "snapshot_interval = 1e-3" in text
     return parse_scenario_text(text), text
 
 

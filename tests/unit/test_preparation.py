@@ -132,7 +132,7 @@ def _tiny_specimen():
 def test_lid_key_honoured_by_the_run(lid, kept, tmp_path):
     from erodem.simulation import DEFAULT_SCENARIO, Simulation
 
-    text = DEFAULT_SCENARIO.replace("porosity = 0.40\n", f'porosity = 0.40\nlid_at_seepage = "{lid}"\n')
+    text = DEFAULT_SCENARIO.replace('lid_at_seepage = "removed"\n', f'lid_at_seepage = "{lid}"\n')
     assert f'lid_at_seepage = "{lid}"' in text
     specimen = _tiny_specimen()
     assert "lid" in specimen.walls.names and specimen.walls["lid"].active

@@ -64,8 +64,9 @@ def test_the_run_erodes_at_the_screen(tmp_path):
 
     from tests.unit.test_preparation import _tiny_specimen
 
-    text = DEFAULT_SCENARIO.replace("porosity = 0.40\n", 'porosity = 0.40\nlid_at_seepage = "screen"\n'
-                                                         "screen_opening = 1.5e-3\n")
+    text = DEFAULT_SCENARIO.replace('lid_at_seepage = "removed"\n', 'lid_at_seepage = "screen"\n'
+                                                                   "screen_opening = 1.5e-3\n")
+    assert 'lid_at_seepage = "screen"' in text
     specimen = _tiny_specimen()
     lid_z = float(specimen.walls["lid"].point[2])
     model = Simulation(parse_scenario_text(text), tmp_path / "run", specimen=specimen).build()

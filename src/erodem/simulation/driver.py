@@ -35,42 +35,50 @@ from erodem.threads import numba_threads, warn_if_oversubscribed
 
 log = logging.getLogger("erodem")
 
-#: the embedded quick default scenario of ``erodem run`` (a few minutes on 2 cores):
-#: a small gap-graded specimen (4 mm / 0.8 mm, 4:1 by mass; the reference 7.5 / 0.75 mm
-#: soil jams in so narrow a tube) at a gradient above Terzaghi's i_c, so that the
-#: specimen responds within the short run
+#: the embedded quick default scenario of ``erodem run`` (about a minute on 2 cores): suffusion
+#: of a small, internally unstable gap-graded specimen (4 mm / 0.5 mm, 95:5 by mass, gap ratio
+#: 8) settled stress-free, under a ramp that starts below the fines' initiation: fines move at
+#: i = 0.3, leave through the top at 0.7, and the skeleton heaves at 0.9, bracketing Terzaghi's
+#: (G_s - 1)(1 - n) = 0.70 (docs/specimen.md, "The quick default")
 DEFAULT_SCENARIO = """
-name = "quick default: small gap-graded specimen (4 mm / 0.8 mm, 4:1), i = 2"
+name = "quick default: suffusion of a settled gap-graded specimen (4 mm / 0.5 mm, 95:5), i = 0.1, 0.3, ... 0.9"
 seed = 1
 
 [sample]
-container = { diameter = 0.016, height = 0.016 }
-grading = [ { diameter = 4.0e-3, mass_fraction = 0.8 }, { diameter = 0.8e-3, mass_fraction = 0.2 } ]
+container = { diameter = 0.016, height = 0.013 }
+grading = [ { diameter = 4.0e-3, mass_fraction = 0.95 }, { diameter = 0.5e-3, mass_fraction = 0.05 } ]
 density = 2650.0
-porosity = 0.40
-# a short settling budget: the quick run starts from a nearly settled specimen
+# the settled preparation packs this grading at n = 0.58 in so narrow a tube; the target only
+# sets the grain count (about 40 coarse grains, 900 fines)
+porosity = 0.55
+preparation = "settled"
+# the outlet at the sample top: a fine that leaves the bed has left the sample
+lid_at_seepage = "removed"
+# a short settling budget per stage: the quick run starts from a nearly settled specimen
 packing = { max_steps = 60000 }
 
 [dem]
 timestep = "auto"
-effective_modulus = 1e8
+# soft enough for a quick step, stiff enough for rigid grains: the specimen's stresses are
+# below its buoyant weight, (rho_s - rho_f) g H = 220 Pa, so overlaps stay ~ 2e-5 x the radius
+effective_modulus = 1e7
 stiffness_ratio = 1.25
 friction = 0.5
 wall_friction = 0.5
 
 [fluid]
 cell_size = 4e-3
-headroom = 0.008
+headroom = 0.0
 porosity_method = "exact"
 
 [loading]
-gradient = { kind = "constant", value = 2.0 }
-duration = 0.04
+gradient = { kind = "steps", start = 0.1, step = 0.2, period = 0.1 }
+duration = 0.5
 
 [output]
 interval = 1e-3
-snapshot_interval = 1e-2
-checkpoint_interval = 1e-2
+snapshot_interval = 2e-2
+checkpoint_interval = 2e-2
 """
 
 CHECKPOINT_FILE = "checkpoint.h5"

@@ -1,0 +1,60 @@
+"""The embedded quick default of ``erodem run`` shows suffusion (issue 14 item 5).
+
+The whole default run (packing included, about a minute on 2 cores): fines mobilised and lost
+at a lower gradient than the one at which the skeleton goes, two distinct resolved gradients
+in summary.json, and the skeleton's gradient bracketing Terzaghi's heave gradient of the
+stress-free specimen, (G_s - 1)(1 - n).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from erodem.config.scenario import parse_scenario_text
+from erodem.io.outputs import read_series
+from erodem.simulation import DEFAULT_SCENARIO, Simulation
+from erodem.units import QUARTZ_DENSITY_KG_M3, WATER_DENSITY_KG_M3
+
+#: issue 4's heave tolerance: Terzaghi's gradient within 10 % of the skeleton's bracket
+HEAVE_TOL = 0.10
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("quick")
+    sim = Simulation(parse_scenario_text(DEFAULT_SCENARIO), run_dir, scenario_text=DEFAULT_SCENARIO)
+    sim.run(progress=False)
+    return sim, run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+def test_two_distinct_resolved_gradients(quick_run):
+    _, _, summary = quick_run
+    ini, ske = summary["initiation"], summary["skeleton_deformation"]
+    assert summary["status"] == "completed"
+    assert ini["status"] == "resolved" and ske["status"] == "resolved", summary["conclusion"]
+    assert summary["initiation_gradient"] < summary["skeleton_deformation_gradient"]
+
+
+def test_fines_are_lost_before_the_skeleton_goes(quick_run):
+    _, run_dir, summary = quick_run
+    s = read_series(run_dir / "timeseries.csv")
+    before = np.asarray(s["gradient"]) < summary["skeleton_deformation_gradient"]
+    assert np.max(np.asarray(s["mass_loss_fine_percent"])[before]) > 1.0  # % of the fines
+    assert np.max(np.asarray(s["mass_loss_coarse_percent"])[before]) == 0.0
+    assert summary["eroded_by_fraction"]  # booked by fraction
+
+
+def test_the_skeleton_goes_at_terzaghis_gradient(quick_run):
+    """The specimen is stress-free (settled), so its skeleton heaves at (G_s - 1)(1 - n)."""
+    sim, _, summary = quick_run
+    n = sim.given_specimen.report.porosity if sim.given_specimen else _specimen_porosity(sim)
+    i_c = (QUARTZ_DENSITY_KG_M3 / WATER_DENSITY_KG_M3 - 1.0) * (1.0 - n)
+    ske = summary["skeleton_deformation"]
+    assert (1.0 - HEAVE_TOL) * ske["last_without"] <= i_c <= (1.0 + HEAVE_TOL) * ske["first_with"]
+
+
+def _specimen_porosity(sim):
+    from erodem.specimen.io import load_specimen
+
+    return load_specimen(sim.run_dir / "specimen.h5").report.porosity
