@@ -276,6 +276,41 @@ def _fines_fraction(total: int, solid: float, v_coarse: float, v_fine: float) ->
     return (total - solid / v_coarse) / (solid / v_fine - solid / v_coarse)
 
 
+#: what the classifier reads (report/critical.py), the columns of the committed extracts
+EXTRACT_COLUMNS = ("time", "gradient", "mass_loss_fine_percent", "outlet_velocity", "porosity_mean",
+                   "skeleton_porosity_mean") + tuple(f"speed_{k}{j}" for k in "CF" for j in range(1, 7))
+EXTRACTS = ROOT / "tests" / "data" / "seed-reproduction"
+
+
+def write_extracts() -> list[Path]:
+    """The classifier's columns of each finished run, to 4 significant digits, for
+    tests/verification/test_seed_reproduction_readings.py (the runs themselves are not kept)."""
+    import csv
+
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+
+    EXTRACTS.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name in [v[0] for v in variants()] + list(DIAGNOSTICS):
+        run_dir = RUNS / name
+        summary = run_dir / "summary.json"
+        if not summary.exists() or json.loads(summary.read_text()).get("status") != "completed":
+            continue
+        s = {k: np.asarray(v, float) for k, v in read_series(run_dir / "timeseries.csv").items()}
+        if "skeleton_porosity_mean" not in s:
+            s["skeleton_porosity_mean"] = skeleton_porosity_from_snapshots(run_dir, s["time"])
+        path = EXTRACTS / f"{name}.csv"
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(EXTRACT_COLUMNS)
+            for i in range(len(s["time"])):
+                w.writerow(["" if not np.isfinite(s[c][i]) else f"{s[c][i]:.4g}" for c in EXTRACT_COLUMNS])
+        out.append(path)
+    return out
+
+
 def write_report(reading: str = "") -> Path:
     parts = [
         "# Seed reproduction: the test model under the seed's ramp",
@@ -309,6 +344,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=RAMP_DURATION_S,
                     help="simulated seconds (default the whole ramp, 0.8 s)")
     ap.add_argument("--report", action="store_true", help="only rewrite docs/seed-reproduction.md")
+    ap.add_argument("--extract", action="store_true",
+                    help="also write the classifier's columns of the finished runs to tests/data/seed-reproduction/")
     args = ap.parse_args(argv)
     if not args.report:
         import numba
@@ -318,6 +355,9 @@ def main(argv=None) -> int:
         for name, prep, _ in variants(args.only):
             specimen = specimen_for(prep, paths[name], args.threads)
             run_variant(name, paths[name], specimen)
+    if args.extract:
+        for path in write_extracts():
+            print(f"wrote {path}")
     reading = SCENARIOS / "READING.md"
     print(f"wrote {write_report(reading.read_text() if reading.exists() else '')}")
     return 0
