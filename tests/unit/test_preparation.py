@@ -18,6 +18,7 @@ from erodem.specimen import measure
 from erodem.specimen.io import load_specimen, save_specimen
 from erodem.specimen.pack import PLATEAU_GAIN, ratio_plateaued
 from erodem.state import ParticleState
+from tests.conftest import tiny_specimen
 
 #: SPEC section 2 / issue 14: porosity of the confined specimen within +-0.02 of the target
 POROSITY_TOL = 0.02
@@ -121,12 +122,6 @@ def test_scenario_keys_refused_naming_field_value_and_allowed_set(key, value, al
         assert word in msg, msg
 
 
-def _tiny_specimen():
-    g = Grading([Fraction.single(2e-3, 1.0, "grain")])
-    spec = SampleSpec(0.008, 0.006, g, porosity=0.5, seed=1,
-                      packing=PackingParameters(max_steps=2000, deposition_steps=2000, final_steps=100))
-    return generate(spec, dem=DemSettings())
-
 
 @pytest.mark.parametrize("lid, kept", [("removed", False), ("fixed", True)])
 def test_lid_key_honoured_by_the_run(lid, kept, tmp_path):
@@ -134,7 +129,7 @@ def test_lid_key_honoured_by_the_run(lid, kept, tmp_path):
 
     text = DEFAULT_SCENARIO.replace('lid_at_seepage = "removed"\n', f'lid_at_seepage = "{lid}"\n')
     assert f'lid_at_seepage = "{lid}"' in text
-    specimen = _tiny_specimen()
+    specimen = tiny_specimen()
     assert "lid" in specimen.walls.names and specimen.walls["lid"].active
     sim = Simulation(parse_scenario_text(text), tmp_path / "run", specimen=specimen)
     model = sim.build()

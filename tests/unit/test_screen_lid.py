@@ -62,12 +62,12 @@ def test_screen_keys_validated():
 def test_the_run_erodes_at_the_screen(tmp_path):
     from erodem.simulation import DEFAULT_SCENARIO, Simulation
 
-    from tests.unit.test_preparation import _tiny_specimen
+    from tests.conftest import tiny_specimen
 
     text = DEFAULT_SCENARIO.replace('lid_at_seepage = "removed"\n', 'lid_at_seepage = "screen"\n'
                                                                    "screen_opening = 1.5e-3\n")
     assert 'lid_at_seepage = "screen"' in text
-    specimen = _tiny_specimen()
+    specimen = tiny_specimen()
     lid_z = float(specimen.walls["lid"].point[2])
     model = Simulation(parse_scenario_text(text), tmp_path / "run", specimen=specimen).build()
     assert model.engine.walls["lid"].active and model.engine.walls["lid"].passes_below == 0.75e-3
