@@ -11,7 +11,7 @@ only rewrites docs/seed-reproduction.md from the runs there are (with the readin
 hand in ``benchmarks/seed_reproduction/READING.md``).
 
 usage: python benchmarks/seed_reproduction.py [--only settled-pgf ...] [--threads 2] [--report]
-                                              [--duration 0.8]
+                                              [--duration 0.8] [--extract] [--table RUN_DIR]
 """
 
 from __future__ import annotations
@@ -191,8 +191,10 @@ def skeleton_porosity_from_snapshots(run_dir: Path, times):
     return snap_n[nearest]
 
 
-def variant_section(name: str) -> str:
-    run_dir = RUNS / name
+def variant_section(name: str, run_dir: Path | None = None) -> str:
+    """The report's section of one run (``RUNS / name`` unless ``run_dir`` is given): status,
+    critical gradients, DEM step, and a row per ramp step."""
+    run_dir = RUNS / name if run_dir is None else Path(run_dir)
     if not (run_dir / "timeseries.csv").exists():
         return f"### {name}\n\nNot run yet.\n"
     from erodem.io.outputs import read_series
@@ -344,9 +346,14 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=RAMP_DURATION_S,
                     help="simulated seconds (default the whole ramp, 0.8 s)")
     ap.add_argument("--report", action="store_true", help="only rewrite docs/seed-reproduction.md")
+    ap.add_argument("--table", metavar="RUN_DIR",
+                    help="only print the section of one run folder of the same ramp (e.g. the prototype's)")
     ap.add_argument("--extract", action="store_true",
                     help="also write the classifier's columns of the finished runs to tests/data/seed-reproduction/")
     args = ap.parse_args(argv)
+    if args.table:
+        print(variant_section(Path(args.table).name, Path(args.table)))
+        return 0
     if not args.report:
         import numba
 
