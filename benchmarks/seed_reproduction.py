@@ -11,7 +11,7 @@ only rewrites docs/seed-reproduction.md from the runs there are (with the readin
 hand in ``benchmarks/seed_reproduction/READING.md``).
 
 usage: python benchmarks/seed_reproduction.py [--only settled-pgf ...] [--threads 2] [--report]
-                                              [--duration 0.8] [--extract] [--table RUN_DIR]
+                                              [--duration 0.8] [--extract] [--figures] [--table RUN_DIR]
 """
 
 from __future__ import annotations
@@ -313,6 +313,50 @@ def write_extracts() -> list[Path]:
     return out
 
 
+FIGURES = ROOT / "docs" / "figures" / "seed-reproduction"
+
+
+def write_figures() -> list[Path]:
+    """Three panels over time for every variant with an extract (tests/data/seed-reproduction):
+    the fine mass lost, the tracked coarse grains' mean speed and the skeleton's porosity, with
+    the ramp's steps marked; docs/figures/seed-reproduction/variants.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+    from erodem.report.critical import _mean_speed
+
+    names = [n for n in [v[0] for v in variants()] + list(DIAGNOSTICS) if (EXTRACTS / f"{n}.csv").exists()]
+    if not names:
+        return []
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for name in names:
+        s = {k: np.asarray(v, float) for k, v in read_series(EXTRACTS / f"{name}.csv").items()}
+        style = "--" if name in DIAGNOSTICS else "-"
+        axes[0].plot(s["time"], s["mass_loss_fine_percent"], style, label=name)
+        axes[1].semilogy(s["time"], np.maximum(_mean_speed(s, "speed_C"), 1e-6), style, label=name)
+        axes[2].plot(s["time"], s["skeleton_porosity_mean"], style, label=name)
+    for ax in axes:
+        for k in range(1, 8):
+            ax.axvline(k * RAMP["period"], color="0.85", lw=0.8, zorder=0)
+    axes[0].set_ylabel("fine mass lost [% of the fines]")
+    axes[1].set_ylabel("tracked coarse, mean speed [m/s]")
+    axes[1].axhline(1e-3, color="k", lw=0.8, ls=":")  # StageThresholds.coarse_speed
+    axes[2].set_ylabel("skeleton porosity [-]")
+    axes[2].set_xlabel("time [s]  (i = 1, 2, ... 8, 0.1 s each)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Seed reproduction: the test model under the seed's ramp")
+    fig.tight_layout()
+    path = FIGURES / "variants.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
 def write_report(reading: str = "") -> Path:
     parts = [
         "# Seed reproduction: the test model under the seed's ramp",
@@ -327,6 +371,11 @@ def write_report(reading: str = "") -> Path:
     ]
     if reading:
         parts += ["## Reading", "", reading, ""]
+    if (FIGURES / "variants.png").exists():
+        parts += ["## Figures", "", "Fine mass lost, tracked coarse speed (dotted: the classifier's 1 mm/s) "
+                  "and the skeleton's porosity over the ramp, every variant (dashed: diagnostics); "
+                  "from the extracts in tests/data/seed-reproduction (`--extract --figures`).", "",
+                  "![variants](figures/seed-reproduction/variants.png)", ""]
     parts += ["## Grain counts", "",
               "The SPEC's sizes at the SPEC's porosities give more grains than the seed reports. The "
               "last three columns are what would give the seed's count, each alone:", "", grain_counts()]
@@ -348,6 +397,8 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true", help="only rewrite docs/seed-reproduction.md")
     ap.add_argument("--table", metavar="RUN_DIR",
                     help="only print the section of one run folder of the same ramp (e.g. the prototype's)")
+    ap.add_argument("--figures", action="store_true",
+                    help="also draw docs/figures/seed-reproduction/ from the extracts")
     ap.add_argument("--extract", action="store_true",
                     help="also write the classifier's columns of the finished runs to tests/data/seed-reproduction/")
     args = ap.parse_args(argv)
@@ -364,6 +415,9 @@ def main(argv=None) -> int:
             run_variant(name, paths[name], specimen)
     if args.extract:
         for path in write_extracts():
+            print(f"wrote {path}")
+    if args.figures:
+        for path in write_figures():
             print(f"wrote {path}")
     reading = SCENARIOS / "READING.md"
     print(f"wrote {write_report(reading.read_text() if reading.exists() else '')}")
