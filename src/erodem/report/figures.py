@@ -14,7 +14,7 @@ from erodem.report.critical import StageThresholds, conclude, summarise_steps, t
 
 FIGURES = {
     "porosity": (["porosity_region_1", "porosity_region_2", "porosity_region_3", "porosity_mean",
-                  "porosity_middle_cells"], "porosity [-]"),
+                  "skeleton_porosity_mean", "porosity_middle_cells"], "porosity [-]"),
     "outlet_velocity": (["outlet_velocity"], "mean outlet velocity [m/s]"),
     "seepage_velocity": (["seepage_velocity_1", "seepage_velocity_2", "seepage_velocity_3"],
                          "seepage velocity of chosen cells [m/s]"),
