@@ -15,10 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import sys
-from datetime import datetime
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -51,35 +49,15 @@ def run(threads: int) -> None:
     sim.report()
 
 
-def _wall_time_from_log() -> tuple[float, int]:
-    """Seconds the run has computed (from run.log, resumes and pauses between sessions left
-    out: the gaps between a checkpoint and the next start) and the number of starts."""
-    stamps, starts, total, last = [], 0, 0.0, None
-    for line in (RUN / "run.log").read_text().splitlines():
-        m = re.match(r"(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d+) INFO (run '|resumed|checkpoint|finished)", line)
-        if not m:
-            continue
-        t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
-        if m.group(2) in ("run '", "resumed"):
-            starts += 1
-            last = t
-            continue
-        if last is not None:
-            total += t - last
-        last = t
-        stamps.append(t)
-    return total, starts
-
-
 def write_doc() -> Path:
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from seed_reproduction import variant_section
+    from seed_reproduction import computing_time, variant_section
 
     from erodem.specimen.io import load_specimen
 
     spec = load_specimen(RUN / "specimen.h5").report
     summary = json.loads((RUN / "summary.json").read_text()) if (RUN / "summary.json").exists() else {}
-    wall, starts = _wall_time_from_log()
+    wall, starts = computing_time(RUN)
     FIGURES.mkdir(parents=True, exist_ok=True)
     shown = []
     for name in SHOWN:

@@ -191,6 +191,27 @@ def skeleton_porosity_from_snapshots(run_dir: Path, times):
     return snap_n[nearest]
 
 
+def computing_time(run_dir: Path) -> tuple[float, int]:
+    """Seconds a run has computed, from its run.log (the time between sessions left out: the
+    gap between a start and the last line before it), and how many starts it had."""
+    import re
+    from datetime import datetime
+
+    total, starts, last = 0.0, 0, None
+    log = run_dir / "run.log"
+    for line in (log.read_text().splitlines() if log.exists() else []):
+        m = re.match(r"(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d+) INFO (run ['\"]|resumed|checkpoint|finished)", line)
+        if not m:
+            continue
+        t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        if m.group(2).startswith(("run", "resumed")):
+            starts += 1
+        elif last is not None:
+            total += t - last
+        last = t
+    return total, starts
+
+
 def variant_section(name: str, run_dir: Path | None = None) -> str:
     """The report's section of one run (``RUNS / name`` unless ``run_dir`` is given): status,
     critical gradients, DEM step, and a row per ramp step."""
@@ -224,8 +245,10 @@ def variant_section(name: str, run_dir: Path | None = None) -> str:
     if summary:
         step = summary.get("dem_timestep", {})
         if step:
-            lines.append(f"DEM step: {json.dumps(step)}; DEM steps {summary.get('dem_steps')}, wall "
-                         f"{summary.get('wall_time_s', 0) / 60:.1f} min.")
+            computed, starts = computing_time(run_dir)
+            lines.append(f"DEM step: {json.dumps(step)}; DEM steps {summary.get('dem_steps')}; computing time "
+                         f"{computed / 60:.1f} min over {starts} start(s) (run.log; the last start "
+                         f"{summary.get('wall_time_s', 0) / 60:.1f} min).")
     lines += ["", "| i | stage | mass loss % (total / fines / coarse) | porosity regions 1 / 2 / 3 | mean porosity |"
               " skeleton porosity | outlet velocity [m/s] | fastest tracked coarse / fine [m/s] |",
               "|---|---|---|---|---|---|---|---|"]
