@@ -92,6 +92,9 @@ def write_doc() -> Path:
         "",
         section,
     ]
+    reading = ROOT / "benchmarks" / "prototype_run_reading.md"  # written by hand after the run
+    if reading.exists() and summary.get("status") == "completed":
+        lines += ["## Reading", "", reading.read_text(), ""]
     if shown:
         lines += ["## Figures", ""] + [f"![{n}](figures/prototype-ramp/{n}.png)" for n in shown] + [""]
     DOC.write_text("\n".join(lines))
