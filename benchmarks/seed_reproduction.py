@@ -169,16 +169,14 @@ def skeleton_porosity_from_snapshots(run_dir: Path, times):
     import h5py
     import numpy as np
 
-    from erodem.monitors import MeasurementSpheres
+    from erodem.monitors import MeasurementSpheres, fine_fraction_of
     from erodem.specimen.io import load_specimen
 
     spec = load_specimen(run_dir / "specimen.h5")
     cyl, bottom = spec.walls["cylinder"], spec.walls["bottom"]
     regions = MeasurementSpheres.for_container((float(cyl.center[0]), float(cyl.center[1])), float(cyl.radius),
                                                float(bottom.point[2]), float(spec.report.sample_height))
-    r0 = spec.state.radius
-    fine_fraction = np.unique(spec.state.fraction)[
-        int(np.argmin([r0[spec.state.fraction == f].mean() for f in np.unique(spec.state.fraction)]))]
+    fine_fraction = fine_fraction_of(spec.state.fraction, spec.state.radius)
     snap_t, snap_n = [], []
     for path in sorted((run_dir / "snapshots").glob("snapshot_*.h5")):
         with h5py.File(path, "r") as f:

@@ -55,6 +55,14 @@ def _solid_in_spheres(x, radius, centres, region_radius):
     return out
 
 
+def fine_fraction_of(fraction: np.ndarray, radius: np.ndarray) -> int:
+    """The fines' fraction index: the fraction of smallest mean radius; -1 for one fraction."""
+    fractions = np.unique(fraction)
+    if len(fractions) < 2:
+        return -1
+    return int(fractions[int(np.argmin([radius[fraction == f].mean() for f in fractions]))])
+
+
 @dataclass(frozen=True)
 class MeasurementSpheres:
     """Three spherical regions on the axis, numbered 1 = top ... 3 = bottom.

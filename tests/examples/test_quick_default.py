@@ -47,14 +47,11 @@ def test_fines_are_lost_before_the_skeleton_goes(quick_run):
 
 def test_the_skeleton_goes_at_terzaghis_gradient(quick_run):
     """The specimen is stress-free (settled), so its skeleton heaves at (G_s - 1)(1 - n)."""
-    sim, _, summary = quick_run
-    n = sim.given_specimen.report.porosity if sim.given_specimen else _specimen_porosity(sim)
+    from erodem.specimen.io import load_specimen
+
+    _, run_dir, summary = quick_run
+    n = load_specimen(run_dir / "specimen.h5").report.porosity
     i_c = (QUARTZ_DENSITY_KG_M3 / WATER_DENSITY_KG_M3 - 1.0) * (1.0 - n)
     ske = summary["skeleton_deformation"]
     assert (1.0 - HEAVE_TOL) * ske["last_without"] <= i_c <= (1.0 + HEAVE_TOL) * ske["first_with"]
 
-
-def _specimen_porosity(sim):
-    from erodem.specimen.io import load_specimen
-
-    return load_specimen(sim.run_dir / "specimen.h5").report.porosity

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from erodem.monitors import MeasurementSpheres, contact_statistics, pick_tracked_grains
+from erodem.monitors import MeasurementSpheres, contact_statistics, fine_fraction_of, pick_tracked_grains
 from erodem.simulation.errors import RunError
 
 #: columns of timeseries.csv (SI units; docs/outputs.md)
@@ -64,10 +64,8 @@ class SeriesRows:
                          geometry.z_bottom + 0.5 * geometry.sample_height]])
         self.middle_layer = int(grid.locate(mid)[0, 2])
         s = model.engine.state
-        fractions = np.unique(s.fraction)
-        mean_r = [s.radius[s.fraction == f].mean() for f in fractions]
         #: fraction index of the fines (the smallest mean radius; -1 for one fraction)
-        self.fine_fraction = int(fractions[int(np.argmin(mean_r))]) if len(fractions) > 1 else -1
+        self.fine_fraction = fine_fraction_of(s.fraction, s.radius)
         is_fine = s.fraction == self.fine_fraction
         m = s.mass
         self.initial_mass = float(m.sum())
