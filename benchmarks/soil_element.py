@@ -68,6 +68,14 @@ DURATION_S = 0.5
 SCALING = {"seed-i0.4": ROOT / "examples" / "test-model-i0.4.toml",
            "seed-i4": ROOT / "examples" / "test-model-i4.toml"}
 SCALING_SPECIMEN = "test-model-confined"
+#: part (b), the experiment: its specimen (grading as ranges, n 0.23, layered) in a periodic
+#: element 30 x 30 x 60 mm under the physical ramp i = 0.1, 0.2, ..., the example as it is
+EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
+#: what a study keeps between sessions (``--save-state``, committed; runs/ is not): per
+#: packing and run folder, the files that resume it
+STATE = SCENARIOS / "state"
+STATE_FILES = ("specimen.h5", "packing.checkpoint.h5", "checkpoint.h5", "timeseries.csv",
+               "summary.json", "run.log", "scenario.toml", "scenario.resolved.toml")
 
 
 def scenario_doc(width: float, duration: float) -> dict:
@@ -132,6 +140,37 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None)
     except RunError as err:
         print(f"{name}: stopped: {err}", flush=True)
         return None
+
+
+def save_state() -> list[Path]:
+    """Copy the resumable files (:data:`STATE_FILES`) of every folder under runs/soil-element/
+    that is not a finished run into :data:`STATE` (the same layout); returns the copies."""
+    kept = []
+    for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
+        summary = folder / "summary.json"
+        if summary.exists() and json.loads(summary.read_text()).get("status") == "completed":
+            continue  # finished: its extract is what the study keeps
+        for name in STATE_FILES:
+            src = folder / name
+            if src.exists():
+                dst = STATE / src.relative_to(RUNS)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dst)
+                kept.append(dst)
+    return kept
+
+
+def restore_state() -> None:
+    """Put the kept files of :data:`STATE` back under runs/soil-element/ where they are missing
+    (a new checkout): the unfinished packings and runs resume from them."""
+    if not STATE.exists():
+        return
+    for src in sorted(p for p in STATE.rglob("*") if p.is_file()):
+        dst = RUNS / src.relative_to(STATE)
+        if not dst.exists():
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            print(f"restored {dst} from {src}", flush=True)
 
 
 # ------------------------------------------------------------------ the report
@@ -258,18 +297,27 @@ def scaling_section() -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", choices=sorted(PERIODIC) + sorted(SCALING), help="variants (default: all)")
+    ap.add_argument("--only", nargs="+", choices=sorted(PERIODIC) + sorted(SCALING) + sorted(EXPERIMENT),
+                    help="variants (default: all)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--report", action="store_true", help="only rewrite docs/soil-element.md")
+    ap.add_argument("--save-state", action="store_true",
+                    help="only copy what resumes the unfinished variants (packing and run checkpoints, "
+                         "series) into benchmarks/soil_element/state/, to commit between sessions")
     ap.add_argument("--extract", action="store_true",
                     help="also write the classifier's columns of the finished runs to tests/data/soil-element/")
     args = ap.parse_args(argv)
+    if args.save_state:
+        for path in save_state():
+            print(f"kept {path}")
+        return 0
+    restore_state()
     if not args.report:
         import numba
 
         numba.set_num_threads(args.threads)
-        paths = write_scenarios(DURATION_S) | SCALING
-        for name in args.only or list(PERIODIC) + list(SCALING):
+        paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
+        for name in args.only or list(PERIODIC) + list(SCALING) + list(EXPERIMENT):
             run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
     if args.extract:
         for path in write_extracts():

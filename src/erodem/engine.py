@@ -702,6 +702,63 @@ class DEMEngine:
             raise ValueError("the rebuilt neighbour list differs from the saved one")
         nb.set_history(np.asarray(pairs["shear"]))
 
+    #: the Verlet list's arrays a snapshot keeps (:meth:`snapshot`)
+    _LIST_FIELDS = ("row_ptr", "col", "shear", "first", "half_overlap", "normal_force", "x_build",
+                    "period")
+
+    def snapshot(self) -> dict:
+        """The engine's whole dynamic state, exactly, without disturbing it: the
+        :meth:`checkpoint_state` parts (copies), the neighbour list as built (no rebuild),
+        the walls' positions and activity, gravity and local damping.
+
+        Unlike :meth:`checkpoint_state` (which rebuilds the list first), taking a snapshot
+        changes nothing, so a run that takes them and one that does not stay bitwise equal,
+        and :meth:`restore_snapshot` continues exactly where the snapshot was taken (the
+        resumable packing, :mod:`erodem.specimen.resume`). Same engine structure expected
+        on restore: the same grains count, walls and contact model.
+        """
+        nb = self.neighbors
+        planes = self.walls.planes
+        return {
+            "state": _copied(self.state.checkpoint_state()),
+            "grains": _copied(self.grains.checkpoint_state()),
+            "clock": self.clock.checkpoint_state(),
+            "list": {**{k: np.array(getattr(nb, k)) for k in self._LIST_FIELDS}, "skin": nb.skin},
+            "plane_point": np.array([w.point for w in planes], dtype=np.float64).reshape(-1, 3),
+            "plane_active": np.array([w.active for w in planes], dtype=bool),
+            "wall_friction": np.array([w.friction for w in planes + self.walls.cylinders]),
+            "gravity": self.gravity.copy(),
+            "local_damping": self.local_damping,
+            "n_rebuilds": self.n_rebuilds,
+        }
+
+    def restore_snapshot(self, saved) -> None:
+        """Continue exactly from :meth:`snapshot`. Raises ``ValueError`` when the engine's
+        grain count or walls differ from the snapshot's."""
+        n = int(np.asarray(saved["state"]["x"]).shape[0])
+        if n != self.state.n or len(saved["plane_point"]) != len(self.walls.planes):
+            raise ValueError(f"the snapshot holds {n} grains and {len(saved['plane_point'])} planes; "
+                             f"this engine {self.state.n} and {len(self.walls.planes)}")
+        self.state.restore_state(saved["state"])
+        self.grains.restore_state(saved["grains"])
+        self.clock.restore_state(saved["clock"])
+        nb = VerletList.__new__(VerletList)
+        lst = saved["list"]
+        for k in self._LIST_FIELDS:
+            setattr(nb, k, np.ascontiguousarray(np.asarray(lst[k]), dtype=np.asarray(lst[k]).dtype))
+        nb.skin = float(lst["skin"])
+        self.neighbors = nb
+        for w, p, a in zip(self.walls.planes, np.asarray(saved["plane_point"]),
+                           np.asarray(saved["plane_active"])):
+            w.point = (float(p[0]), float(p[1]), float(p[2]))
+            w.active = bool(a)
+        for w, f in zip(self.walls.planes + self.walls.cylinders, np.asarray(saved["wall_friction"])):
+            w.friction = float(f)
+        self.gravity[:] = np.asarray(saved["gravity"], dtype=np.float64)
+        self.local_damping = float(saved["local_damping"])
+        self.n_rebuilds = int(saved["n_rebuilds"])
+        self._invalidate()
+
     # ------------------------------------------------------------ walls
     def remove_wall(self, name: str) -> None:
         """Deactivate a wall (e.g. ``"lid"``) and drop its contact history."""
@@ -796,6 +853,11 @@ class DEMEngine:
         free = self.state.fixed == 0
         resultant = np.linalg.norm(self.state.force[free], axis=1).mean() if free.any() else 0.0
         return float(resultant / contact.mean())
+
+
+def _copied(parts: dict) -> dict:
+    """``parts`` with its arrays copied (scalars as they are)."""
+    return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in parts.items()}
 
 
 def _elastic_energy(half_overlap, shear, pkn, pks, wkn, wks, plane_fn, plane_shear, cyl_fn,

@@ -22,7 +22,7 @@ ALLOWED = {
     "config": {"units", "contact", "coupling.drag"},
     "monitors": set(),
     "schedules": {"config"},
-    "specimen": {"config", "contact", "domain", "engine", "neighbors", "state", "threads", "units"},
+    "specimen": {"config", "contact", "domain", "engine", "io", "neighbors", "state", "threads", "units"},
     "assess": {"config", "units"},
     "io": set(),
     "report": {"assess", "io"},

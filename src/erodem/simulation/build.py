@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from erodem.config.scenario import Scenario, ScenarioError
-from erodem.simulation.errors import RunError
+from erodem.simulation.errors import RunError, RunFolderError
 
 log = logging.getLogger("erodem")
 
@@ -51,6 +51,11 @@ class RunGeometry:
         return self.cell.period if self.cell is not None else np.zeros(3)
 
 
+#: the checkpoint of a packing in progress in a run folder (:mod:`erodem.specimen.resume`):
+#: a run killed while it packs resumes its packing from here
+PACKING_CHECKPOINT_FILE = "packing.checkpoint.h5"
+
+
 def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=None):
     """The run's specimen (``state``, ``walls``, ``report.sample_height``).
 
@@ -77,13 +82,25 @@ def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=Non
     else:
         from erodem.engine import BlowUpError, TimestepError
 
+        from erodem.specimen.resume import PackingCheckpoint, PackingResumeError
+
         request = specimen_request(scenario, base_dir)
-        log.info("packing the specimen (%d grains expected)", request.estimate.grains)
+        checkpoint = PackingCheckpoint(run_dir / PACKING_CHECKPOINT_FILE)
+        if checkpoint.path.exists():
+            log.info("resuming the packing from %s", checkpoint.path)
+        else:
+            log.info("packing the specimen (%d grains expected)", request.estimate.grains)
         try:
-            specimen = generate(request.spec, dem=request.dem, threads=scenario.dem.threads)
+            specimen = generate(request.spec, dem=request.dem, threads=scenario.dem.threads,
+                                checkpoint=checkpoint)
         except (BlowUpError, TimestepError) as err:
             raise RunError(f"packing the specimen failed: {err}") from None
+        except PackingResumeError as err:
+            raise RunFolderError(f"{err} (or give --overwrite)") from None
         log.info("%s", specimen.report.table())
+        save_specimen(specimen, cached)
+        checkpoint.discard()
+        return specimen
     save_specimen(specimen, cached)
     return specimen
 

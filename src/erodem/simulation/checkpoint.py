@@ -21,16 +21,14 @@ the write leaves the previous checkpoint whole. A file that cannot be resumed fr
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Protocol
 
 import h5py
-import numpy as np
 
 from erodem import __version__
-from erodem.io.outputs import atomic_path
+from erodem.io.statefile import read_tree, write_state_file
 from erodem.simulation.errors import CheckpointError
 
 FORMAT_NAME = "erodem-checkpoint"
@@ -49,17 +47,9 @@ class Stateful(Protocol):
 def save_checkpoint(path: str | Path, parts: Mapping[str, Stateful], *, time: float) -> None:
     """Write the state of every part into ``path``: beside it first, flushed to disk, then
     renamed into place (a kill or crash during the write leaves the old file whole)."""
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = FORMAT_NAME
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["erodem_version"] = __version__
-            f.attrs["time [s]"] = float(time)
-            for name, part in parts.items():
-                _write(f.create_group(name), part.checkpoint_state())
-        _fsync(tmp)
-    _fsync_folder(path.parent)
+    write_state_file(path, {name: part.checkpoint_state() for name, part in parts.items()},
+                     {"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
+                      "erodem_version": __version__, "time [s]": float(time)})
 
 
 def check_checkpoint(path: str | Path) -> float:
@@ -101,7 +91,7 @@ def load_checkpoint(path: str | Path, parts: Mapping[str, Stateful]) -> float:
     time = check_checkpoint(path)
     try:
         with h5py.File(path, "r") as f:
-            saved = {name: _read(f[name]) for name in parts if name in f}
+            saved = {name: read_tree(f[name]) for name in parts if name in f}
     except (OSError, KeyError, ValueError) as err:  # a damaged dataset inside
         raise CheckpointError(f"checkpoint {path}: cannot be read ({_first_line(err)})") from None
     missing = [name for name in parts if name not in saved]
@@ -120,48 +110,3 @@ def _first_line(err: Exception) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def _fsync(path: Path) -> None:
-    with open(path, "rb+") as fh:
-        os.fsync(fh.fileno())
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (POSIX; nothing where folders cannot be opened)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _write(group: h5py.Group, state: Mapping[str, Any]) -> None:
-    for key, value in state.items():
-        if value is None:
-            continue
-        if isinstance(value, Mapping):
-            _write(group.create_group(key), value)
-        elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
-            group.create_dataset(key, data=np.array(value, dtype=h5py.string_dtype()))
-        elif isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
-            group.create_dataset(key, data=np.asarray(value))
-        else:
-            group.attrs[key] = value
-
-
-def _read(group: h5py.Group) -> dict:
-    out: dict[str, Any] = {}
-    for key, value in group.attrs.items():
-        out[key] = value.item() if isinstance(value, np.generic) else value
-    for key, item in group.items():
-        if isinstance(item, h5py.Group):
-            out[key] = _read(item)
-        elif h5py.check_string_dtype(item.dtype) is not None:
-            out[key] = [v.decode() if isinstance(v, bytes) else v for v in item[()]]
-        else:
-            out[key] = np.ascontiguousarray(item[()])
-    return out

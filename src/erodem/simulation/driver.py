@@ -29,7 +29,7 @@ from erodem import __version__
 from erodem.config.scenario import Scenario, load_scenario, parse_scenario_text
 from erodem.schedules import TimeInterval
 from erodem.simulation.build import (
-    build_model, exchange_count, obtain_specimen, specimen_rest_record, specimen_stress_record,
+    PACKING_CHECKPOINT_FILE, build_model, exchange_count, obtain_specimen, specimen_rest_record, specimen_stress_record,
     warn_if_not_at_rest)
 from erodem.simulation.checkpoint import check_checkpoint, load_checkpoint, save_checkpoint
 from erodem.simulation.errors import RunError, RunFolderError, RunInterrupted
@@ -90,7 +90,7 @@ CHECKPOINT_FILE = "checkpoint.h5"
 #: the cached specimen of a run folder (packed once, reused by a resumed run)
 SPECIMEN_FILE = "specimen.h5"
 #: files whose presence says a folder holds a run (results, not only a failed start)
-RUN_MARKERS = ("summary.json", "timeseries.csv", CHECKPOINT_FILE)
+RUN_MARKERS = ("summary.json", "timeseries.csv", CHECKPOINT_FILE, PACKING_CHECKPOINT_FILE)
 #: what a run writes into its folder (files and folders); ``--overwrite`` removes these,
 #: and their temporary files, and nothing else (docs/outputs.md)
 RUN_FILES = (*RUN_MARKERS, "run.log", "run.h5", "scenario.toml", "scenario.resolved.toml",
@@ -206,6 +206,9 @@ class Simulation:
     def _run(self, resume: bool, progress: bool) -> dict:
         sc = self.scenario
         ckpt = self.run_dir / CHECKPOINT_FILE
+        if resume and not ckpt.exists() and (self.run_dir / PACKING_CHECKPOINT_FILE).exists():
+            resume = False  # killed while packing: the packing resumes, the run starts
+            log.info("--resume: the packing resumes from %s; the run then starts", PACKING_CHECKPOINT_FILE)
         if resume:
             if not ckpt.exists():
                 raise RunError(f"--resume: no checkpoint in {self.run_dir}")

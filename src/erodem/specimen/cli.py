@@ -1,4 +1,10 @@
-"""``erodem pack SCENARIO.toml [-o specimen.h5] [--force] [--threads N]``.
+"""``erodem pack SCENARIO.toml [-o specimen.h5] [--force] [--threads N] [--resume]``.
+
+While it packs, the packing checkpoints itself every ``PACKING_CHECKPOINT_S`` (5 min) of
+wall time into ``<specimen stem>.packing.h5`` beside the sample file; ``--resume``
+continues an interrupted packing from there, to the specimen the uninterrupted one makes
+(:mod:`erodem.specimen.resume`), and the checkpoint is removed once the sample file is
+written.
 
 Reads the scenario with the one schema (:func:`erodem.config.scenario.load_scenario`,
 every table checked as ``erodem check`` does), packs the specimen of its ``seed``,
@@ -16,6 +22,8 @@ import sys
 EXIT_INPUT_ERROR = 2
 #: exit code when packing stopped before equilibrium (the file is still written)
 EXIT_NOT_CONVERGED = 1
+#: exit code of an interrupted packing (Ctrl-C: 128 + SIGINT)
+EXIT_INTERRUPTED = 130
 
 
 def add_arguments(parser) -> None:
@@ -34,6 +42,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--estimate", action="store_true",
                         help="print the grain count, memory and time estimate and stop")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue an interrupted packing from its checkpoint "
+                             "(<SPECIMEN>.packing.h5, written every 5 min while it packs)")
+    parser.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
+                        help="wall time between two packing checkpoints (default 300 s)")
 
 
 def run(args) -> int:
@@ -60,28 +73,57 @@ def run(args) -> int:
 
             raise ValueError(f"{out} already exists (written {time.strftime('%Y-%m-%d %H:%M', time.localtime(out.stat().st_mtime))}): "
                              "give --overwrite to replace it, or another -o file")
+        from erodem.specimen.resume import PackingCheckpoint
+
+        from erodem.specimen.resume import PACKING_CHECKPOINT_S
+
+        every = PACKING_CHECKPOINT_S if args.checkpoint_every is None else args.checkpoint_every
+        if not every >= 0.0:
+            raise ValueError(f"--checkpoint-every {every!r}: must be >= 0 s")
+        checkpoint = PackingCheckpoint(packing_checkpoint_path(out), every_s=every, resume=args.resume)
+        if checkpoint.path.exists() and not (args.resume or args.overwrite):
+            raise ValueError(f"{checkpoint.path} holds an interrupted packing: give --resume to continue "
+                             "it, or --overwrite to pack afresh")
+        if args.resume and not checkpoint.path.exists():
+            raise ValueError(f"--resume: no packing checkpoint {checkpoint.path} (it is written every "
+                             f"{checkpoint.every_s / 60:g} min while a packing runs)")
         bar = None if args.no_progress else _ProgressBar()
         try:
             specimen = generate(spec, dem=request.dem, progress=bar, force=args.force,
-                                grains=request.grains, threads=threads)
+                                grains=request.grains, threads=threads, checkpoint=checkpoint)
         finally:
             if bar is not None:
                 bar.close()
         from erodem.specimen.io import save_specimen
 
         save_specimen(specimen, out)
+        checkpoint.discard()
     except (ValueError, OSError) as exc:  # SpecimenError is a ValueError
         print(f"erodem pack: error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
     except RuntimeError as exc:  # the engine's BlowUpError: a diagnosis, not a traceback
         print(f"erodem pack: packing failed: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+    except KeyboardInterrupt:
+        path = packing_checkpoint_path(out) if "out" in locals() else None
+        where = (f"; --resume continues from {path}" if path is not None and path.exists()
+                 else "; no checkpoint was written yet")
+        print(f"erodem pack: interrupted{where}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(specimen.report.table())
     print(f"wrote {out}")
     if not specimen.report.converged:
         print(f"erodem pack: warning: {specimen.report.note}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
     return 0
+
+
+def packing_checkpoint_path(out):
+    """The packing checkpoint beside the sample file ``out``: ``<stem>.packing.h5``."""
+    from pathlib import Path
+
+    out = Path(out)
+    return out.with_name(f"{out.stem}.packing.h5")
 
 
 def load_scenario(path):

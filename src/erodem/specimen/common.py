@@ -26,6 +26,7 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine
 from erodem.specimen import measure
 from erodem.specimen.grading import SpecimenError
+from erodem.specimen.resume import journaled
 from erodem.specimen.placement import (
     fines_pass_skeleton,
     place,
@@ -490,6 +491,7 @@ def _scale_lid(engine: DEMEngine, factor: float) -> None:
     _set_lid(engine, factor * (engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]))
 
 
+@journaled
 def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, servo: bool | None = None) -> None:
     """Radius expansion of the ``growing`` grains to ``r_final`` [m] (the others keep
     their size): stages of (1 + eps) (:func:`growth_step`), each cycled until the
@@ -501,6 +503,9 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
     eps = growth_step(r_final, growing, pk.growth_overlap_ratio)
     start = runner.begin()
     first = float("nan")
+    resumed = runner.journal.resume_loop()
+    if resumed is not None:  # a resumed packing: the growth goes on where it was saved
+        start, current, first = runner.resumed_start(resumed["start"]), resumed["current"], resumed["first"]
     while current < 1.0:
         current = min(1.0, current * (1.0 + eps))
         before = float(np.sum(state.radius**3))
@@ -521,6 +526,8 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
         runner.report("growth", current)
         if first != first:
             first = engine.unbalanced_force_ratio()
+        runner.journal.maybe_save("growth", lambda: {"start": runner.saved_start(start),
+                                                     "current": current, "first": first})
     runner.end("growth", start, first, engine.unbalanced_force_ratio(), "criterion")
 
 

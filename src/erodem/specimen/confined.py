@@ -27,12 +27,13 @@ from erodem.specimen.common import (
     _set_gravity,
     growth_phases,
 )
+from erodem.specimen.resume import request_fingerprint
 from erodem.specimen.settling import StageRunner
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 
 
-def generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
+def generate_confined(spec: SampleSpec, dem: DemSettings, progress, checkpoint=None) -> Specimen:
     """The seed's preparation (SPEC section 2; the seed's section 3.2): the grains
     placed homogeneously through the whole closed container at ``initial_radius_scale``
     (lower while they do not fit) and grown to their final radii by radius expansion
@@ -65,7 +66,8 @@ def generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
     model = LinearContactModel(effective_modulus=dem.effective_modulus,
                                stiffness_ratio=dem.stiffness_ratio)
     engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
-    runner = StageRunner(engine, dem.timestep, pk, progress)
+    runner = StageRunner(engine, dem.timestep, pk, progress, checkpoint=checkpoint,
+                         fingerprint=request_fingerprint(spec, dem))
     _set_gravity(engine, 0.0)
     runner.gravity_factor = 0.0
     runner.choose_timestep()
@@ -73,9 +75,9 @@ def generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
     if n_skeleton < r_final.size:
         state.v[:] = 0.0
         state.omega[:] = 0.0
-        xf, scale_f = _place_scaled(r_final[n_skeleton:], R, H, pk.initial_radius_scale,
-                                    pk.placement_retry_factor, rng, fixed=(state.x, state.radius),
-                                    cell=spec.cell)
+        xf, scale_f = runner.record("fines placement", lambda: _place_scaled(
+            r_final[n_skeleton:], R, H, pk.initial_radius_scale, pk.placement_retry_factor, rng,
+            fixed=(state.x, state.radius), cell=spec.cell), rng)
         scale = min(scale, scale_f)
         engine.add_grains(ParticleState.from_arrays(xf, r_final[n_skeleton:] * scale_f, spec.density,
                                                     friction=pk.expansion_friction,
@@ -111,7 +113,7 @@ def generate_confined(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
     state.omega[:] = 0.0
     _into_cell(state, walls)
     state.x_ref[:] = state.x
-    report = _report(engine, spec, growth_steps, time.perf_counter() - t0, scale, packing_dt,
+    report = _report(engine, spec, growth_steps, runner.journal.wall_before + time.perf_counter() - t0, scale, packing_dt,
                      False, converged, max_speed, overlap_bound=bound, ended=runner.stages[-1].ended)
     report.stages = [asdict(r) for r in runner.stages]
     return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem,

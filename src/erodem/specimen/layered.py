@@ -67,6 +67,7 @@ from erodem.specimen.common import (
 )
 from erodem.specimen.grading import SpecimenError
 from erodem.specimen.placement import place
+from erodem.specimen.resume import journaled, request_fingerprint
 from erodem.specimen.settling import REST_COARSE_SPEED, REST_CONTACT_DRIFT, REST_HOLD_ROUNDS, REST_HOLD_S, StageRunner
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
@@ -160,6 +161,7 @@ def _place_layer(radius, R, area, rng, cell):
     raise SpecimenError("sample.grading: a layer's grains could not be placed")
 
 
+@journaled
 def _piston(runner: StageRunner, name: str, target: float | None, stress: float, speed: float,
             area: float, thickness: float, limit: int) -> tuple[float, float, str]:
     """Move the lid (the piston) towards ``target`` [m] above the bottom (``None``: none,
@@ -179,6 +181,10 @@ def _piston(runner: StageRunner, name: str, target: float | None, stress: float,
     peak = 0.0
     ended = "budget"
     checks = 0
+    resumed = runner.journal.resume_loop()
+    if resumed is not None:  # a resumed packing: the piston goes on where it was saved
+        start, first, heights = runner.resumed_start(resumed["start"]), resumed["first"], resumed["heights"]
+        peak, checks = resumed["peak"], resumed["checks"]
     while e.steps - start[0] < limit:
         runner.run(PISTON_CHECK_STEPS)
         checks += 1
@@ -207,11 +213,13 @@ def _piston(runner: StageRunner, name: str, target: float | None, stress: float,
         if len(recent) == PISTON_STALL_CHECKS and max(recent) - min(recent) < PISTON_STALL_SHARE * thickness:
             ended = "plateau"
             break
+        runner.journal.maybe_save(name, lambda: {"start": runner.saved_start(start), "first": first,
+                                                 "heights": list(heights), "peak": peak, "checks": checks})
     runner.end(name, start, first, e.unbalanced_force_ratio(), ended)
     return float(e.walls["lid"].point[2] - bottom), float(peak), ended
 
 
-def generate_layered(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
+def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=None) -> Specimen:
     """The layered preparation of ``spec`` (validated) for the run of ``dem`` (module
     docstring); ``progress`` is called with a
     :class:`~erodem.specimen.settling.ProgressEvent` after checks."""
@@ -239,7 +247,8 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
             state = new
             walls = spec.walls(z0 + band, friction=dem.wall_friction)
             engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
-            runner = StageRunner(engine, dem.timestep, pk, progress)
+            runner = StageRunner(engine, dem.timestep, pk, progress, checkpoint=checkpoint,
+                                 fingerprint=request_fingerprint(spec, dem))
             _set_gravity(engine, 0.0)
             runner.gravity_factor = 0.0
         else:
@@ -256,7 +265,8 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
                       tol=pk.deposition_unbalanced_force_tol)
         records.append({"layer": i + 1, "grains": int(sel.sum()), "target_height": float(targets[i]),
                         "reached_height": reached, "max_piston_stress": peak, "ended": ended,
-                        "lid_stress_after_hold": float(engine.wall_normal_force("lid") / area)})
+                        "lid_stress_after_hold": runner.record(
+                            f"layer {i + 1} lid stress", lambda: float(engine.wall_normal_force("lid") / area))})
     growth_steps = engine.steps
 
     # 3. unloaded: the piston lifted clear, or held at the seating stress, and the specimen
@@ -264,7 +274,7 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
     factor = submerged_gravity_factor(spec.density)
     _set_gravity(engine, factor)
     _set_friction(engine, dem.friction, dem.wall_friction)
-    top = measure.sample_height(state.x, state.radius)
+    top = runner.record("layers' top", lambda: measure.sample_height(state.x, state.radius))
     d_max = 2.0 * float(state.radius.max())
     if lay.seating_stress > 0.0:
         runner.choose_timestep()
@@ -308,7 +318,7 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress) -> Specimen:
     _into_cell(state, walls)
     state.x_ref[:] = state.x
     last_final = [st for st in runner.stages if st.name == "final"][-1]
-    report = _report(engine, spec, growth_steps, time.perf_counter() - t0, 1.0, packing_dt,
+    report = _report(engine, spec, growth_steps, runner.journal.wall_before + time.perf_counter() - t0, 1.0, packing_dt,
                      False, converged and not rest_note, max_speed, ended=last_final.ended)
     if rest_note:
         report.note = rest_note if last_final.ended == "criterion" else f"{report.note}; {rest_note}"

@@ -62,6 +62,7 @@ from erodem.specimen.common import (  # noqa: F401  (re-exported: the names pack
 from erodem.specimen.confined import generate_confined
 from erodem.specimen.grading import SpecimenError
 from erodem.specimen.layered import generate_layered
+from erodem.specimen.resume import PackingCheckpoint
 from erodem.specimen.settled import generate_settled
 from erodem.specimen.settling import (  # noqa: F401  (re-exported)
     PLATEAU_GAIN,
@@ -88,6 +89,7 @@ def generate(
     force: bool = False,
     grains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     threads: int | None = None,
+    checkpoint: PackingCheckpoint | None = None,
 ) -> Specimen:
     """Pack a specimen to equilibrium.
 
@@ -107,6 +109,10 @@ def generate(
     threads : int, optional
         Numba threads while packing (default: the caller's count); the caller's count
         is restored afterwards.
+    checkpoint : PackingCheckpoint, optional
+        Checkpoint the packing (every ``every_s`` of wall time) and resume it from its
+        file when that exists (:mod:`erodem.specimen.resume`); the caller discards the
+        file once the specimen is saved.
 
     Returns
     -------
@@ -116,10 +122,10 @@ def generate(
     spec.validate()
     dem.validate()
     with numba_threads(threads):
-        return _generate(spec, dem, progress, force, grains)
+        return _generate(spec, dem, progress, force, grains, checkpoint)
 
 
-def _generate(spec, dem, progress, force, grains) -> Specimen:
+def _generate(spec, dem, progress, force, grains, checkpoint=None) -> Specimen:
     check_resources(estimate(spec), force)
     if spec.preparation != "settled" and grains is not None:
         raise SpecimenError(
@@ -127,5 +133,5 @@ def _generate(spec, dem, progress, force, grains) -> Specimen:
             f"and grows its own grains; grains given (a grain CSV in sample.file) are settled in place: use "
             f"sample.preparation = 'settled' with them")
     if spec.preparation == "settled":
-        return generate_settled(spec, dem, progress, grains)
-    return PREPARATION_MODULES[spec.preparation](spec, dem, progress)
+        return generate_settled(spec, dem, progress, grains, checkpoint)
+    return PREPARATION_MODULES[spec.preparation](spec, dem, progress, checkpoint)

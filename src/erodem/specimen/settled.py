@@ -60,16 +60,18 @@ from erodem.specimen.common import (
     submerged_gravity_factor,
 )
 from erodem.specimen.grading import SpecimenError
+from erodem.specimen.resume import request_fingerprint
 from erodem.specimen.settling import StageRunner
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 
 
-def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None) -> Specimen:
+def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, checkpoint=None) -> Specimen:
     """The settled preparation of ``spec`` (validated) for the run of ``dem``; ``grains``
     (x [m], radius [m], fraction), when given, are settled in place (no deposition or
     growth). ``progress`` is called with a :class:`~erodem.specimen.settling.ProgressEvent`
-    after each check."""
+    after each check; ``checkpoint`` (:class:`~erodem.specimen.resume.PackingCheckpoint`) makes
+    the packing resumable."""
     pk = spec.packing
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -103,7 +105,8 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None) 
     model = LinearContactModel(effective_modulus=dem.effective_modulus,
                                stiffness_ratio=dem.stiffness_ratio)
     engine = DEMEngine(state, walls, model, dt=dem.timestep, local_damping=pk.local_damping)
-    runner = StageRunner(engine, dem.timestep, pk, progress)
+    runner = StageRunner(engine, dem.timestep, pk, progress, checkpoint=checkpoint,
+                         fingerprint=request_fingerprint(spec, dem))
 
     if grains is None:
         # 1. the skeleton (all but the finest size group) is deposited under raised
@@ -121,7 +124,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None) 
             runner.choose_timestep()
             runner.settle("deposition", limit=pk.deposition_steps, check_overlap=False,
                           tol=pk.deposition_unbalanced_force_tol)
-        top = measure.sample_height(state.x, state.radius)
+        top = runner.record("skeleton top", lambda: measure.sample_height(state.x, state.radius))
         if pk.lid_servo or top <= H:
             _set_lid(engine, top if pk.lid_servo else H)
         else:
@@ -156,9 +159,9 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None) 
             _set_friction(engine, pk.expansion_friction, pk.expansion_friction)
             fines_friction = pk.expansion_friction
         height = engine.walls["lid"].point[2] - engine.walls["bottom"].point[2]
-        xf, scale = _place_scaled(r_fines, R, height, pk.initial_radius_scale,
-                                  pk.placement_retry_factor, rng, fixed=(state.x, state.radius),
-                                  sifted=sifted, cell=spec.cell)
+        xf, scale = runner.record("fines placement", lambda: _place_scaled(
+            r_fines, R, height, pk.initial_radius_scale, pk.placement_retry_factor, rng,
+            fixed=(state.x, state.radius), sifted=sifted, cell=spec.cell), rng)
         engine.add_grains(ParticleState.from_arrays(xf, r_fines * scale, spec.density,
                                                     friction=fines_friction, fraction=frac_fines))
         growing = np.zeros(state.n, dtype=bool)
@@ -240,7 +243,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None) 
     state.omega[:] = 0.0
     _into_cell(state, walls)
     state.x_ref[:] = state.x
-    report = _report(engine, spec, growth_steps, time.perf_counter() - t0, scale, packing_dt,
+    report = _report(engine, spec, growth_steps, runner.journal.wall_before + time.perf_counter() - t0, scale, packing_dt,
                      lid_removed, converged, max_speed, ended=runner.stages[-1].ended)
     report.stages = [asdict(r) for r in runner.stages]
     return Specimen(state=state, walls=walls, spec=spec, report=report, dem=dem,

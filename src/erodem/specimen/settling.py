@@ -18,6 +18,7 @@ import numpy as np
 from erodem.engine import DEMEngine, TimestepError
 from erodem.specimen import measure
 from erodem.specimen.grading import SpecimenError
+from erodem.specimen.resume import Journal, PackingCheckpoint, journaled
 from erodem.units import GRAVITY_M_S2
 
 __all__ = ["PLATEAU_GAIN", "PLATEAU_GRAVITY_TIMES", "REST_COARSE_SPEED", "REST_CONTACT_DRIFT",
@@ -96,7 +97,8 @@ class StageRecord:
 class StageRunner:
     """Runs the engine at the packing step, checks equilibrium and logs each stage."""
 
-    def __init__(self, engine: DEMEngine, run_dt: float, pk, progress):
+    def __init__(self, engine: DEMEngine, run_dt: float, pk, progress, *,
+                 checkpoint: PackingCheckpoint | None = None, fingerprint: str = ""):
         self.engine = engine
         self.run_dt = run_dt
         self.pk = pk
@@ -105,6 +107,13 @@ class StageRunner:
         self.gravity_factor = 1.0
         self.stiffness_factor = 1.0
         self.stages: list[StageRecord] = []
+        #: the operations' journal, checkpoints and replay (:mod:`erodem.specimen.resume`)
+        self.journal = Journal(self, checkpoint, fingerprint)
+
+    def record(self, name: str, compute, rng=None):
+        """``compute()``, kept in the journal (:meth:`Journal.record`): for what a
+        preparation reads from the grains between operations and uses later."""
+        return self.journal.record(name, compute, rng)
 
     def choose_timestep(self) -> None:
         """Packing step: ``timestep_safety`` x critical, within [run, factor x run]."""
@@ -126,7 +135,7 @@ class StageRunner:
 
     def report(self, stage: str, scale: float) -> None:
         self.scale = scale
-        if self.progress is not None:
+        if self.progress is not None and not self.journal.replaying:
             e = self.engine
             self.progress(ProgressEvent(stage, e.steps, scale, e.unbalanced_force_ratio(),
                                         measure.max_overlap_ratio(e), e.walls["lid"].point[2],
@@ -137,6 +146,16 @@ class StageRunner:
         e = self.engine
         return e.steps, e.time, time.perf_counter()
 
+    @staticmethod
+    def saved_start(start) -> tuple[int, float, float]:
+        """A stage's :meth:`begin` as a checkpoint keeps it: the wall clock as seconds spent."""
+        return int(start[0]), float(start[1]), time.perf_counter() - start[2]
+
+    @staticmethod
+    def resumed_start(saved) -> tuple[int, float, float]:
+        """:meth:`saved_start` back: the stage's wall time counts what it spent before."""
+        return int(saved[0]), float(saved[1]), time.perf_counter() - float(saved[2])
+
     def end(self, name: str, start, first: float, last: float, ended: str) -> None:
         """Log the stage begun at ``start`` (:meth:`begin`)."""
         e = self.engine
@@ -145,6 +164,7 @@ class StageRunner:
                                        float(self.gravity_factor), float(self.stiffness_factor),
                                        float(first), float(last), ended))
 
+    @journaled
     def settle(self, stage: str, *, limit: int, minimum: int = 0, gravity_factor: float = 1.0,
                tol: float | None = None, check_overlap: bool | None = None,
                plateau: bool = False, overlap_bound: float | None = None) -> bool:
@@ -166,6 +186,9 @@ class StageRunner:
         history: list[tuple[int, float]] = []
         window = plateau_window(pk.plateau_steps, e.dt, 2.0 * float(e.state.radius.max()),
                                 gravity_factor) if plateau else 0
+        resumed = self.journal.resume_loop()
+        if resumed is not None:  # a resumed packing: the loop goes on where it was saved
+            start, history, window = self.resumed_start(resumed["start"]), resumed["history"], resumed["window"]
         ended = "budget"
         while e.steps - start[0] < limit:
             self.run(pk.check_interval)
@@ -182,11 +205,14 @@ class StageRunner:
             if plateau and e.steps - start[0] >= minimum and ratio_plateaued(history, window):
                 ended = "plateau"
                 break
+            self.journal.maybe_save(stage, lambda: {"start": self.saved_start(start),
+                                                    "history": list(history), "window": window})
         first = history[0][1] if history else float("nan")
         last = history[-1][1] if history else float("nan")
         self.end(stage, start, first, last, ended)
         return ended == "criterion"
 
+    @journaled
     def hold(self, stage: str, *, duration: float = REST_HOLD_S, gravity_factor: float,
              coarse_speed: float = REST_COARSE_SPEED, contact_drift: float = REST_CONTACT_DRIFT
              ) -> tuple[bool, float, float]:

@@ -1,0 +1,183 @@
+"""The resumable packing (erodem.specimen.resume): a packing killed at any of its checkpoints
+and resumed ends with the specimen the uninterrupted packing makes, bit for bit; taking
+checkpoints leaves the packing bitwise as it is without them; a checkpoint of another request
+is refused, naming the file."""
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from erodem.specimen import DemSettings, Fraction, Grading, LayeredParameters, PackingParameters, SampleSpec
+from erodem.specimen.pack import generate
+from erodem.specimen.resume import Journal, PackingCheckpoint, PackingResumeError
+
+TWO = Grading([Fraction.single(2e-3, 0.8, "coarse"), Fraction.single(1e-3, 0.2, "fine")])
+SMALL = dict(max_steps=3000, deposition_steps=3000, compaction_steps=2000, final_steps=200,
+             plateau_steps=1000, check_interval=250)
+
+SPECS = {
+    # the skeleton deposited, the fines sifted and grown, compaction stages, settling, the
+    # submerged final: every operation of the settled preparation, a recorded placement
+    "settled-sifted-submerged": SampleSpec(0.010, 0.008, TWO, porosity=0.45, seed=3,
+                                           packing=PackingParameters(submerged_final=True, **SMALL)),
+    "confined-cell": SampleSpec(None, 0.008, TWO, porosity=0.40, seed=3, preparation="confined",
+                                container_kind="periodic", container_width=0.008,
+                                packing=PackingParameters(**SMALL)),
+    # two layers (placed, pistoned, held), unloaded, settled, the rest holds
+    "layered": SampleSpec(0.010, 0.008, TWO, porosity=0.42, seed=4, preparation="layered",
+                          layered=LayeredParameters(layers=2),
+                          packing=PackingParameters(**SMALL)),
+}
+
+
+class Killed(Exception):
+    """Stands for the packing's process being killed just after a checkpoint."""
+
+
+def _digest(specimen) -> str:
+    """Of the grains' positions, velocities, spins, radii and the contact histories."""
+    s, c = specimen.state, specimen.contacts
+    parts = [s.x, s.v, s.omega, s.radius, c.pair_first, c.pair_second, c.pair_shear,
+             *(c.wall_shear[k] for k in sorted(c.wall_shear))]
+    return hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in parts)).hexdigest()
+
+
+def _stages(specimen):
+    return [(st["name"], st["steps"], st["ended"], st["last_ratio"]) for st in specimen.report.stages]
+
+
+def _pack(spec, checkpoint=None):
+    return generate(spec, dem=DemSettings(), threads=1, checkpoint=checkpoint)
+
+
+def _count_saves(monkeypatch, spec, tmp_path) -> int:
+    saves = []
+    real = Journal.maybe_save
+
+    def counting(self, name, loop_state):
+        before = self.checkpoint.path.stat().st_mtime_ns if self.checkpoint.path.exists() else None
+        real(self, name, loop_state)
+        if self.checkpoint.path.exists() and self.checkpoint.path.stat().st_mtime_ns != before:
+            saves.append(name)
+
+    monkeypatch.setattr(Journal, "maybe_save", counting)
+    _pack(spec, PackingCheckpoint(tmp_path / "count.h5", every_s=0.0))
+    monkeypatch.setattr(Journal, "maybe_save", real)
+    return len(saves)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted():
+    return {name: _pack(spec) for name, spec in SPECS.items()}
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_checkpoints_leave_the_packing_bitwise_unchanged(name, uninterrupted, tmp_path):
+    a = _pack(SPECS[name], PackingCheckpoint(tmp_path / "p.h5", every_s=0.0))
+    b = uninterrupted[name]
+    assert _digest(a) == _digest(b)
+    assert _stages(a) == _stages(b) and a.report.steps == b.report.steps
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_a_packing_killed_at_a_checkpoint_resumes_to_the_same_specimen(name, uninterrupted, tmp_path,
+                                                                         monkeypatch):
+    spec = SPECS[name]
+    n_saves = _count_saves(monkeypatch, spec, tmp_path)
+    assert n_saves >= 3, f"{name}: {n_saves} checkpoints: the packing is too short to test resuming"
+    real = Journal.maybe_save
+    reference = uninterrupted[name]
+    # killed just after the first, a middle and the last checkpoint
+    for kill_at in sorted({1, n_saves // 2, n_saves}):
+        path = tmp_path / f"kill-{kill_at}.h5"
+        written = []
+
+        def killing(self, op, loop_state):
+            before = path.stat().st_mtime_ns if path.exists() else None
+            real(self, op, loop_state)
+            if path.exists() and path.stat().st_mtime_ns != before:
+                written.append(op)
+                if len(written) == kill_at:
+                    raise Killed(op)
+
+        monkeypatch.setattr(Journal, "maybe_save", killing)
+        with pytest.raises(Killed):
+            _pack(spec, PackingCheckpoint(path, every_s=0.0))
+        monkeypatch.setattr(Journal, "maybe_save", real)
+        resumed = _pack(spec, PackingCheckpoint(path, every_s=0.0))
+        assert _digest(resumed) == _digest(reference), f"killed after checkpoint {kill_at} ({written[-1]})"
+        assert _stages(resumed) == _stages(reference)
+        assert resumed.report.steps == reference.report.steps
+        assert resumed.report.converged == reference.report.converged
+
+
+def test_a_checkpoint_of_another_request_is_refused_naming_the_file(tmp_path, monkeypatch):
+    spec = SPECS["layered"]
+    path = tmp_path / "other.h5"
+    real = Journal.maybe_save
+
+    def killing(self, op, loop_state):
+        real(self, op, loop_state)
+        raise Killed(op)
+
+    monkeypatch.setattr(Journal, "maybe_save", killing)
+    with pytest.raises(Killed):
+        _pack(spec, PackingCheckpoint(path, every_s=0.0))
+    monkeypatch.setattr(Journal, "maybe_save", real)
+    other = SampleSpec(0.010, 0.008, TWO, porosity=0.42, seed=5, preparation="layered",
+                       layered=LayeredParameters(layers=2), packing=PackingParameters(**SMALL))
+    with pytest.raises(PackingResumeError, match=r"other\.h5.*another request"):
+        _pack(other, PackingCheckpoint(path, every_s=0.0))
+    # resume=False: started afresh (and the old file overwritten at its first checkpoint)
+    fresh = _pack(other, PackingCheckpoint(path, every_s=0.0, resume=False))
+    assert fresh.state.n > 0
+
+
+SCENARIO = """seed = 3
+[sample]
+container = { diameter = 0.010, height = 0.008 }
+grading = [{ diameter = 2e-3, mass_fraction = 0.8 }, { diameter = 1e-3, mass_fraction = 0.2 }]
+porosity = 0.45
+[sample.packing]
+max_steps = 3000
+deposition_steps = 3000
+plateau_steps = 1000
+final_steps = 200
+check_interval = 250
+"""
+
+
+def test_erodem_pack_refuses_a_checkpoint_without_resume_and_resumes_with_it(tmp_path, monkeypatch, capsys):
+    from erodem.cli import main
+    from erodem.specimen.cli import load_scenario, packing_checkpoint_path
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(SCENARIO)
+    out = tmp_path / "s.specimen.h5"
+    checkpoint = packing_checkpoint_path(out)
+    assert main(["pack", str(toml), "-o", str(out), "--resume", "--no-progress"]) == 2
+    assert "--resume: no packing checkpoint" in capsys.readouterr().err
+    spec, dem, _ = load_scenario(toml)
+    real = Journal.maybe_save
+    saves = []
+
+    def killing(self, op, loop_state):
+        real(self, op, loop_state)
+        saves.append(op)
+        if len(saves) == 3:
+            raise Killed(op)
+
+    monkeypatch.setattr(Journal, "maybe_save", killing)
+    with pytest.raises(Killed):
+        generate(spec, dem=dem, threads=1, checkpoint=PackingCheckpoint(checkpoint, every_s=0.0))
+    monkeypatch.setattr(Journal, "maybe_save", real)
+    reference = generate(spec, dem=dem, threads=1)
+
+    assert main(["pack", str(toml), "-o", str(out), "--no-progress", "--threads", "1"]) == 2
+    assert f"{checkpoint} holds an interrupted packing: give --resume" in capsys.readouterr().err
+    assert main(["pack", str(toml), "-o", str(out), "--no-progress", "--threads", "1", "--resume"]) in (0, 1)
+    assert out.exists() and not checkpoint.exists()  # the checkpoint goes once the file is written
+    from erodem.specimen.io import load_specimen
+
+    np.testing.assert_array_equal(load_specimen(out).state.x, reference.state.x)
