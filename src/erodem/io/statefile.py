@@ -24,17 +24,24 @@ from erodem.io.outputs import atomic_path
 __all__ = ["read_state_file", "read_tree", "write_state_file", "write_tree"]
 
 
+#: arrays of at least this many bytes are compressed when a file asks for it (smaller ones
+#: cost more in filter overhead than they save)
+COMPRESS_MIN_BYTES = 4096
+
+
 def write_state_file(path: str | Path, parts: Mapping[str, Mapping[str, Any]],
-                     attrs: Mapping[str, Any]) -> None:
+                     attrs: Mapping[str, Any], *, compress: bool = False) -> None:
     """Write ``parts`` (one group each) and the file attributes ``attrs`` into ``path``:
-    beside it first, flushed to disk, then renamed into place."""
+    beside it first, flushed to disk, then renamed into place. ``compress``: the larger
+    arrays byte-shuffled and deflated (gzip level 1: a file kept between sessions, e.g. a
+    packing checkpoint committed with a study, at about half the size)."""
     path = Path(path)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for key, value in attrs.items():
                 f.attrs[key] = value
             for name, state in parts.items():
-                write_tree(f.create_group(name), state)
+                write_tree(f.create_group(name), state, compress=compress)
         _fsync(tmp)
     _fsync_folder(path.parent)
 
@@ -47,17 +54,21 @@ def read_state_file(path: str | Path) -> tuple[dict, dict]:
         return attrs, {name: read_tree(f[name]) for name in f}
 
 
-def write_tree(group: h5py.Group, state: Mapping[str, Any]) -> None:
+def write_tree(group: h5py.Group, state: Mapping[str, Any], *, compress: bool = False) -> None:
     """Write the nested mapping ``state`` into ``group`` (module docstring)."""
     for key, value in state.items():
         if value is None:
             continue
         if isinstance(value, Mapping):
-            write_tree(group.create_group(key), value)
+            write_tree(group.create_group(key), value, compress=compress)
         elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
             group.create_dataset(key, data=np.array(value, dtype=h5py.string_dtype()))
         elif isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
-            group.create_dataset(key, data=np.asarray(value))
+            data = np.asarray(value)
+            if compress and data.nbytes >= COMPRESS_MIN_BYTES:
+                group.create_dataset(key, data=data, compression="gzip", compression_opts=1, shuffle=True)
+            else:
+                group.create_dataset(key, data=data)
         else:
             group.attrs[key] = value
 

@@ -225,6 +225,13 @@ class PackingReport:
     #: height [m], the piston's largest stress [Pa], how its compaction ended, the lid's
     #: stress after the hold [Pa]; empty for the other preparations
     layers: list = field(default_factory=list)
+    #: the finest size group's share of grains that touch nothing at the end (rattlers, or
+    #: fines falling free through the skeleton), and whether the fines pass the skeleton's
+    #: tightest pore throats (0.155 x its smallest diameter: then loose fines sift down
+    #: through it under gravity; docs/specimen.md, "A soil whose fines pass its skeleton");
+    #: nan / None for one size group and for files written before them
+    fines_without_contact: float = float("nan")
+    fines_pass_skeleton: bool | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -265,6 +272,11 @@ class PackingReport:
                      f"forces {walls}")
         lines.append("  fines share      " + " / ".join(f"{x:.3f}" for x in self.fines_share_by_band)
                      + " of the solid by band, bottom to top")
+        if self.fines_without_contact == self.fines_without_contact:
+            passing = ("; they pass the skeleton's pore throats, so loose fines sift down through it "
+                       "under gravity" if self.fines_pass_skeleton else "")
+            lines.append(f"  fines free       {100 * self.fines_without_contact:.1f} % of the finest grains "
+                         f"touch nothing{passing}")
         if self.self_weight_stress == self.self_weight_stress and self.self_weight_stress > 0.0:
             lines.append(f"  self weight      {self.self_weight_stress:.4g} Pa at mid-height (submerged); "
                          f"locked-in stress {self.locked_in_stress / self.self_weight_stress:.3g} x it")
@@ -643,7 +655,21 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
         stress_partition=_stress_record(engine, spec),
         self_weight_stress=self_weight_stress(measure.sample_porosity(s.radius, R, h, area=area),
                                               spec.density, h),
+        **_fines_freedom(engine),
     )
+
+
+def _fines_freedom(engine) -> dict:
+    """The report's ``fines_without_contact`` and ``fines_pass_skeleton`` (one size group:
+    nan and None)."""
+    groups = size_groups(engine.state.radius)
+    if len(groups) < 2:
+        return {}
+    fines, skeleton = groups[-1], np.concatenate(groups[:-1])
+    r = engine.state.radius
+    return {"fines_without_contact": measure.contact_free_share(engine, fines),
+            "fines_pass_skeleton": bool(fines_pass_skeleton(2.0 * float(r[fines].max()),
+                                                            2.0 * float(r[skeleton].min())))}
 
 
 def self_weight_stress(porosity: float, density: float, height: float) -> float:

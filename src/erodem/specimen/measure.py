@@ -101,6 +101,24 @@ def coordination_number(engine) -> tuple[float, int, int]:
     return z, c, wall
 
 
+def contact_free_share(engine, grains: np.ndarray) -> float:
+    """The share [-] of ``grains`` (indices) that touch nothing at the last step, neither a
+    grain nor a wall: rattlers, or fines falling free through the skeleton's voids (nan
+    for none)."""
+    s, nb = engine.state, engine.neighbors
+    if grains.size == 0:
+        return float("nan")
+    touching = np.zeros(s.n, dtype=bool)
+    active = nb.half_overlap > 0.0
+    touching[nb.first[active]] = True
+    touching[nb.col[active]] = True
+    if engine.plane_fn.size:
+        touching |= (engine.plane_fn > 0.0).any(axis=0)
+    if engine.cyl_fn.size:
+        touching |= (engine.cyl_fn > 0.0).any(axis=0)
+    return float(np.mean(~touching[grains]))
+
+
 def grains_outside(x, radius, container_radius, height, *, bottom=0.0, overlap_ratio=0.0,
                    periodic: bool = False) -> int:
     """Number of grains not wholly inside the container, allowing each an overlap with a

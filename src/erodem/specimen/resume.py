@@ -243,7 +243,8 @@ class Journal:
         }
         write_state_file(ck.path, {"engine": engine.snapshot(), "packing": packing},
                          {"format": PACKING_FORMAT_NAME, "format_version": PACKING_FORMAT,
-                          "erodem_version": __version__, "time [s]": float(engine.time)})
+                          "erodem_version": __version__, "time [s]": float(engine.time)},
+                         compress=True)
         self._last_save = time.perf_counter()
 
     def _load(self, path: Path) -> None:
