@@ -155,7 +155,13 @@ def save_state() -> list[Path]:
             if src.exists():
                 dst = STATE / src.relative_to(RUNS)
                 dst.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(src, dst)
+                if name.endswith("checkpoint.h5"):  # state files: kept deflated (about half the size)
+                    from erodem.io.statefile import read_state_file, write_state_file
+
+                    attrs, parts = read_state_file(src)
+                    write_state_file(dst, parts, attrs, compress=True)
+                else:
+                    shutil.copyfile(src, dst)
                 kept.append(dst)
     return kept
 
@@ -186,11 +192,29 @@ def _conclusion_row(name: str, series_path: Path, width_label: str) -> str:
             f"{s['time'][-1]:.3g} |")
 
 
+def packing_progress(name: str) -> str:
+    """Where a packing in progress stands (its checkpoint's operation, steps and wall time), or ""."""
+    path = RUNS / "specimens" / name / "packing.checkpoint.h5"
+    if not path.exists():
+        return ""
+    from erodem.io.statefile import read_state_file
+
+    try:
+        _, parts = read_state_file(path)
+    except OSError:
+        return ""
+    p = parts.get("packing", {})
+    when = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
+    return (f" Packing in progress: at {p.get('operation')!r} (operation {int(p.get('operation_index', 0)) + 1}), "
+            f"{int(p.get('steps', 0)):,} steps, {float(p.get('wall_time_s', 0.0)) / 3600:.2f} h of packing "
+            f"(checkpoint of {when}).")
+
+
 def specimen_line(name: str) -> str:
     """Porosity, grain count, packing ratio and alpha of a variant's specimen."""
     path = RUNS / "specimens" / name / "specimen.h5"
     if not path.exists():
-        return f"- {name}: not packed yet."
+        return f"- {name}: not packed yet.{packing_progress(name)}"
     from erodem.specimen.io import load_specimen
     from erodem.specimen.stress import stress_partition
 
@@ -258,6 +282,9 @@ def write_report(reading: str = "") -> Path:
     for name in PERIODIC:
         if (RUNS / name / "timeseries.csv").exists():
             parts.append(seed_study.variant_section(name, RUNS / name))
+    parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
+    if (RUNS / "experiment" / "timeseries.csv").exists():
+        parts += [_conclusion_row("experiment", RUNS / "experiment" / "timeseries.csv", "periodic 30 mm"), ""]
     parts += scaling_section()
     DOC.write_text("\n".join(parts))
     return DOC
