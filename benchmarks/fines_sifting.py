@@ -30,6 +30,9 @@ SOILS = {
     "test-model": (7.5e-3, 0.75e-3, 0.01772453850905516, 0.020, 0.35),
     # the layered tests' 2 + 1 mm soil in a 10 mm cell
     "two-one": (2e-3, 1e-3, 0.010, 0.008, 0.42),
+    # the experiment's soil as ranges (5-10 / 0.5-1.0 mm) at its n 0.23, in the narrowest cell
+    # the minimum image allows (2 (d_max + the check's skin allowance) = 22 mm: 23 mm), two 10 mm layers
+    "experiment": ((5e-3, 10e-3), (0.5e-3, 1e-3), 0.023, 0.020, 0.23),
 }
 
 
@@ -41,6 +44,14 @@ def main(argv=None) -> int:
     ap.add_argument("--settle-steps", type=int, default=20_000, help="the packing's stage budget")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--layers", type=int, default=2)
+    ap.add_argument("--compaction", choices=["piston", "growth"], default=None,
+                    help="how a layer reaches its height (default: sample.layered.compaction)")
+    ap.add_argument("--height", type=float, default=None, help="container height [m] (default: the soil's)")
+    ap.add_argument("--compaction-stress", type=float, default=None,
+                    help="the piston's stress [Pa] (default: sample.layered.compaction_stress)")
+    ap.add_argument("--placement-solid-fraction", type=float, default=None,
+                    help="solid fraction of a layer's loose band (default: LAYER_PLACEMENT_SOLID_FRACTION)")
     args = ap.parse_args(argv)
 
     import numba
@@ -65,16 +76,33 @@ def main(argv=None) -> int:
         return settle(runner, stage, limit=limit, **kwargs)
 
     StageRunner.settle = short_settle
+    import erodem.specimen.layered as layered
+
+    if args.placement_solid_fraction is not None:
+        layered.LAYER_PLACEMENT_SOLID_FRACTION = args.placement_solid_fraction
     dc, df, width, height, porosity = SOILS[args.soil]
-    grading = Grading([Fraction.single(dc, 0.8, "coarse"), Fraction.single(df, 0.2, "fine")])
+    height = args.height or height
+    layer_keys = {k: v for k, v in (("compaction_stress", args.compaction_stress),
+                                    ("compaction", args.compaction)) if v is not None}
+
+    def fraction(d, share, name):
+        if isinstance(d, tuple):
+            return Fraction(diameter_min=d[0], diameter_max=d[1], mass_fraction=share, name=name)
+        return Fraction.single(d, share, name)
+
+    grading = Grading([fraction(dc, 0.8, "coarse"), fraction(df, 0.2, "fine")])
+    dc = dc[1] if isinstance(dc, tuple) else dc  # the largest coarse and fine diameters below
+    df = df[1] if isinstance(df, tuple) else df
     spec = SampleSpec(None, height, grading, porosity=porosity, seed=args.seed, preparation="layered",
                       container_kind="periodic", container_width=width,
-                      layered=LayeredParameters(layers=2),
+                      layered=LayeredParameters(layers=args.layers, **layer_keys),
                       packing=PackingParameters(final_steps=200))
     t0 = time.perf_counter()
     specimen = generate(spec, dem=DemSettings(), threads=args.threads)
     rep = specimen.report
-    print(f"{args.soil}: {specimen.state.n} grains, n {rep.porosity:.3f}, packed in {time.perf_counter() - t0:.0f} s "
+    print(f"{args.soil} (seed {args.seed}, {args.layers} layers in {height * 1e3:.0f} mm, "
+          f"{spec.layered.compaction}, piston "
+          f"{spec.layered.compaction_stress:g} Pa): {specimen.state.n} grains, n {rep.porosity:.3f}, packed in {time.perf_counter() - t0:.0f} s "
           f"(settling cut at {args.settle_steps} steps a stage; ratio {rep.unbalanced_force_ratio:.2e})", flush=True)
     engine = make_engine(specimen, dt=None, local_damping=spec.packing.local_damping)
     engine.dt = 0.9 * min(engine.critical_timestep().critical, 50 * specimen.dem.timestep)

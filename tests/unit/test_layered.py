@@ -52,6 +52,7 @@ def test_layered_keys_have_defaults_and_reach_the_request():
     ("seating_stress", -1.0, "greater than or equal to 0"),
     ("piston_speed", 0.0, "greater than 0"),
     ("pistons", 1, "pistons"),
+    ("compaction", "pressed", "'piston' or 'growth'"),
 ])
 def test_bad_layered_keys_are_refused_naming_the_key(key, value, words):
     with pytest.raises(ScenarioError) as err:

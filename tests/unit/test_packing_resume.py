@@ -28,6 +28,11 @@ SPECS = {
     "layered": SampleSpec(0.010, 0.008, TWO, porosity=0.42, seed=4, preparation="layered",
                           layered=LayeredParameters(layers=2),
                           packing=PackingParameters(**SMALL)),
+    # the layers grown in place under the piston (a radius growth per layer, then the servo)
+    "layered-growth": SampleSpec(None, 0.008, TWO, porosity=0.42, seed=4, preparation="layered",
+                                 container_kind="periodic", container_width=0.008,
+                                 layered=LayeredParameters(layers=2, compaction="growth"),
+                                 packing=PackingParameters(**SMALL)),
 }
 
 

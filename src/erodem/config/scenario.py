@@ -310,6 +310,16 @@ DEFAULT_LAYER_COMPACTION_FRICTION = 0.0
 #: layered preparation: the piston's speed [m s-1] towards a layer's height (slowed in
 #: proportion as its stress nears compaction_stress)
 DEFAULT_PISTON_SPEED_M_S = 0.2
+#: layered preparation: how a layer reaches its under-compacted height: "piston" (placed loose
+#: at full size and compacted by the piston) or "growth" (placed at reduced radii through the
+#: layer's band under the piston held at its height, grown there to full size, the piston
+#: giving way while the layer is jammed and then servo-released to compaction_stress: no
+#: grain travels through the others). Measured on the experiment's soil (5-10 / 0.5-1.0 mm,
+#: 23 mm cell, 2 layers, seeds 3-4): the piston drives the coarse grains through the fines,
+#: fines share by quarter -23..+34 % and -22..+43 %, n 0.338 / 0.315 for 0.23; growth
+#: +19..-16 % and +11..-17 %, n 0.309 / 0.305, in half the time (docs/specimen.md)
+LAYER_COMPACTIONS = ("piston", "growth")
+DEFAULT_LAYER_COMPACTION = "piston"
 
 
 class Layered(_Section):
@@ -330,6 +340,9 @@ class Layered(_Section):
         description="grain and wall friction while the layers are compacted (the run's after) [-]")
     piston_speed: bounded(gt=0.0, unit="m s-1") = Field(
         DEFAULT_PISTON_SPEED_M_S, description="the piston's speed towards a layer's height [m s-1]")
+    compaction: choice(*LAYER_COMPACTIONS) = Field(
+        DEFAULT_LAYER_COMPACTION,
+        description="how a layer reaches its height: compacted by the piston, or grown in place under it")
 
 
 def layered_problem(container, grading: Grading, layers: int) -> str | None:

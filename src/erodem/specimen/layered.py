@@ -57,8 +57,10 @@ from erodem.specimen.common import (
     LID_CLEARANCE_DIAMETERS,
     ContactHistory,
     Specimen,
+    _grow,
     _into_cell,
     _max_speed,
+    _place_scaled,
     _report,
     _set_friction,
     _set_gravity,
@@ -236,12 +238,22 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
                                stiffness_ratio=dem.stiffness_ratio)
     engine = state = walls = runner = None
     records = []
+    growth = lay.compaction == "growth"
     for i in range(lay.layers):
         sel = layer == i
-        z0 = 0.0 if state is None else measure.sample_height(state.x, state.radius)
-        x, band = _place_layer(r_all[sel], R, area, rng, spec.cell)
+        if state is None:
+            z0 = 0.0
+        else:  # recorded: on a resumed packing the grains below are not yet where they were
+            z0 = runner.record(f"layer {i + 1} base", lambda: measure.sample_height(state.x, state.radius))
+        if growth:  # through the layer's band at reduced radii, to be grown there
+            band = max(float(targets[i]) - z0, 2.0 * float(r_all[sel].max()))
+            x, scale = _place_scaled(r_all[sel], R, band, pk.initial_radius_scale,
+                                     pk.placement_retry_factor, rng, cell=spec.cell)
+        else:
+            x, band = _place_layer(r_all[sel], R, area, rng, spec.cell)
+            scale = 1.0
         x[:, 2] += z0
-        new = ParticleState.from_arrays(x, r_all[sel], spec.density, friction=dem.friction,
+        new = ParticleState.from_arrays(x, r_all[sel] * scale, spec.density, friction=dem.friction,
                                         fraction=frac[sel])
         if engine is None:
             state = new
@@ -259,6 +271,13 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
         state.omega[:] = 0.0
         runner.choose_timestep()
         thickness = float(targets[i] - (targets[i - 1] if i else 0.0))
+        if growth:  # grown in place under the piston held at the layer's height
+            growing = np.zeros(state.n, dtype=bool)
+            growing[state.n - int(sel.sum()):] = True
+            r_target = state.radius.copy()
+            r_target[growing] = r_all[sel]
+            _grow(runner, r_target, growing, pk, servo=True)  # jammed: the piston gives way
+            runner.choose_timestep()
         reached, peak, ended = _piston(runner, f"layer {i + 1}", float(targets[i]), lay.compaction_stress,
                                        lay.piston_speed, area, thickness, pk.max_steps)
         runner.settle(f"layer {i + 1}", limit=LAYER_HOLD_STEPS, gravity_factor=0.0, check_overlap=False,

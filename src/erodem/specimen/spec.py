@@ -255,6 +255,10 @@ class LayeredParameters:
         friction is restored before the specimen settles.
     piston_speed : float
         The piston's speed [m s-1] towards a layer's height.
+    compaction : str
+        How a layer reaches its height: "piston" (placed loose at full size and compacted)
+        or "growth" (placed at reduced radii under the piston held at the layer's height
+        and grown there; :data:`erodem.config.scenario.LAYER_COMPACTIONS`).
     """
 
     layers: int = schema.DEFAULT_LAYERS
@@ -263,6 +267,7 @@ class LayeredParameters:
     seating_stress: float = schema.DEFAULT_SEATING_STRESS_PA
     compaction_friction: float = schema.DEFAULT_LAYER_COMPACTION_FRICTION
     piston_speed: float = schema.DEFAULT_PISTON_SPEED_M_S
+    compaction: str = schema.DEFAULT_LAYER_COMPACTION
 
     def validate(self, field: str = "sample.layered") -> None:
         """Raise :class:`ScenarioError` with the rules of ``[sample.layered]``."""
