@@ -65,6 +65,7 @@ from erodem.specimen.common import (
     _set_friction,
     _set_gravity,
     _set_lid,
+    growth_phases,
     submerged_gravity_factor,
 )
 from erodem.specimen.grading import SpecimenError
@@ -271,12 +272,17 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
         state.omega[:] = 0.0
         runner.choose_timestep()
         thickness = float(targets[i] - (targets[i - 1] if i else 0.0))
-        if growth:  # grown in place under the piston held at the layer's height
-            growing = np.zeros(state.n, dtype=bool)
-            growing[state.n - int(sel.sum()):] = True
+        if growth:  # grown in place under the piston held at the layer's height: the
+            # layer's skeleton first, then its fines in the voids it leaves (grown together, a
+            # fine caught between two growing coarse grains is crushed: the confined
+            # preparation's order, for the same reason)
+            first = state.n - int(sel.sum())
             r_target = state.radius.copy()
-            r_target[growing] = r_all[sel]
-            _grow(runner, r_target, growing, pk, servo=True)  # jammed: the piston gives way
+            r_target[first:] = r_all[sel]
+            for phase in growth_phases(r_all[sel]):
+                growing = np.zeros(state.n, dtype=bool)
+                growing[first:] = phase
+                _grow(runner, r_target, growing, pk, servo=True)  # jammed: the piston gives way
             runner.choose_timestep()
         reached, peak, ended = _piston(runner, f"layer {i + 1}", float(targets[i]), lay.compaction_stress,
                                        lay.piston_speed, area, thickness, pk.max_steps)
