@@ -58,7 +58,8 @@ def main(argv=None) -> int:
     import numpy as np
 
     from erodem.specimen import DemSettings, Fraction, Grading, LayeredParameters, PackingParameters, SampleSpec
-    from erodem.specimen.common import _set_gravity, make_engine, submerged_gravity_factor
+    from erodem.specimen.common import make_engine, submerged_gravity_factor
+    from erodem.units import GRAVITY_M_S2
     from erodem.specimen.measure import equilibrium_ratio, fines_share_profile, sample_height
     from erodem.specimen.pack import generate
 
@@ -106,7 +107,7 @@ def main(argv=None) -> int:
           f"(settling cut at {args.settle_steps} steps a stage; ratio {rep.unbalanced_force_ratio:.2e})", flush=True)
     engine = make_engine(specimen, dt=None, local_damping=spec.packing.local_damping)
     engine.dt = 0.9 * min(engine.critical_timestep().critical, 50 * specimen.dem.timestep)
-    _set_gravity(engine, submerged_gravity_factor(spec.density))
+    engine.gravity[:] = submerged_gravity_factor(spec.density) * np.asarray(GRAVITY_M_S2)
     s = engine.state
     fine = s.radius < 0.5 * (dc + df) / 2
     z0 = s.x[:, 2].copy()

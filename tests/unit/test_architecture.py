@@ -8,7 +8,7 @@ ROOT = Path(__file__).resolve().parents[2] / "src" / "erodem"
 
 #: unit -> the units it may import (docs/architecture.md, bottom up)
 ALLOWED = {
-    "units": set(), "clock": set(), "threads": set(), "_jit": set(),
+    "units": set(), "clock": set(), "threads": set(), "_jit": set(), "interrupts": set(),
     "state": {"units"},
     "domain": {"units"},
     "neighbors": {"_jit"},
@@ -22,11 +22,12 @@ ALLOWED = {
     "config": {"units", "contact", "coupling.drag"},
     "monitors": set(),
     "schedules": {"config"},
-    "specimen": {"config", "contact", "domain", "engine", "io", "neighbors", "state", "threads", "units"},
+    "specimen": {"config", "contact", "domain", "engine", "interrupts", "io", "neighbors", "state", "threads",
+                 "units"},
     "assess": {"config", "units"},
     "io": set(),
     "report": {"assess", "io"},
-    "simulation": {"config", "contact", "coupling", "coupling.drag", "engine", "fluid", "io",
+    "simulation": {"config", "contact", "coupling", "coupling.drag", "engine", "fluid", "interrupts", "io",
                    "monitors", "report", "schedules", "specimen", "threads", "units"},
 }
 #: may import everything but the command line

@@ -186,3 +186,33 @@ def test_erodem_pack_refuses_a_checkpoint_without_resume_and_resumes_with_it(tmp
     from erodem.specimen.io import load_specimen
 
     np.testing.assert_array_equal(load_specimen(out).state.x, reference.state.x)
+
+
+def test_a_stop_request_checkpoints_stops_and_resumes_to_the_same_specimen(uninterrupted, tmp_path, monkeypatch):
+    """A SIGTERM while it packs (here requested in-process, as the handler does) stops the
+    packing at its next check, after a checkpoint there; resuming ends where the
+    uninterrupted packing ends."""
+    import signal
+
+    from erodem.interrupts import INTERRUPTS
+    from erodem.specimen.resume import PackingInterrupted
+
+    name = "settled-sifted-submerged"
+    path = tmp_path / "stopped.h5"
+    real = Journal.maybe_save
+    checks = []
+
+    def request_at_the_fifth_check(self, op, loop_state):
+        checks.append(op)
+        if len(checks) == 5:
+            INTERRUPTS.request(signal.SIGTERM)
+        real(self, op, loop_state)
+
+    monkeypatch.setattr(Journal, "maybe_save", request_at_the_fifth_check)
+    with pytest.raises(PackingInterrupted, match=r"interrupted by SIGTERM.*stopped\.h5") as err:
+        _pack(SPECS[name], PackingCheckpoint(path, every_s=1e9))  # only the stop writes one
+    assert err.value.exit_code == 128 + signal.SIGTERM and path.exists()
+    assert INTERRUPTS.signum is None  # the request ends with the packing that honoured it
+    monkeypatch.setattr(Journal, "maybe_save", real)
+    resumed = _pack(SPECS[name], PackingCheckpoint(path, every_s=1e9))
+    assert _digest(resumed) == _digest(uninterrupted[name])

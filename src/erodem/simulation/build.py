@@ -82,7 +82,8 @@ def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=Non
     else:
         from erodem.engine import BlowUpError, TimestepError
 
-        from erodem.specimen.resume import PackingCheckpoint, PackingResumeError
+        from erodem.simulation.errors import RunInterrupted
+        from erodem.specimen.resume import PackingCheckpoint, PackingInterrupted, PackingResumeError
 
         request = specimen_request(scenario, base_dir)
         checkpoint = PackingCheckpoint(run_dir / PACKING_CHECKPOINT_FILE)
@@ -97,6 +98,9 @@ def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=Non
             raise RunError(f"packing the specimen failed: {err}") from None
         except PackingResumeError as err:
             raise RunFolderError(f"{err} (or give --overwrite)") from None
+        except PackingInterrupted as err:
+            raise RunInterrupted(f"packing the specimen {err}: --resume continues the packing, then the run",
+                                 err.signum, 0.0) from None
         log.info("%s", specimen.report.table())
         save_specimen(specimen, cached)
         checkpoint.discard()

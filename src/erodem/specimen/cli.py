@@ -50,8 +50,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    """Pack the specimen of ``args.scenario``; 0 on success, 2 on an input error."""
+    """Pack the specimen of ``args.scenario``; 0 on success, 2 on an input error, 128 +
+    the signal when a SIGTERM or SIGINT stopped it (a checkpoint written: ``--resume``)."""
     from pathlib import Path
+
+    from erodem.specimen.resume import PackingInterrupted
 
     try:
         from erodem.config.scenario import load_scenario as load
@@ -101,6 +104,9 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:  # SpecimenError is a ValueError
         print(f"erodem pack: error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+    except PackingInterrupted as exc:
+        print(f"erodem pack: {exc}; --resume continues it", file=sys.stderr)
+        return exc.exit_code
     except RuntimeError as exc:  # the engine's BlowUpError: a diagnosis, not a traceback
         print(f"erodem pack: packing failed: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR

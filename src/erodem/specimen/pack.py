@@ -62,6 +62,7 @@ from erodem.specimen.common import (  # noqa: F401  (re-exported: the names pack
 from erodem.specimen.confined import generate_confined
 from erodem.specimen.grading import SpecimenError
 from erodem.specimen.layered import generate_layered
+from erodem.interrupts import INTERRUPTS
 from erodem.specimen.resume import PackingCheckpoint
 from erodem.specimen.settled import generate_settled
 from erodem.specimen.settling import (  # noqa: F401  (re-exported)
@@ -112,7 +113,8 @@ def generate(
     checkpoint : PackingCheckpoint, optional
         Checkpoint the packing (every ``every_s`` of wall time) and resume it from its
         file when that exists (:mod:`erodem.specimen.resume`); the caller discards the
-        file once the specimen is saved.
+        file once the specimen is saved. While it packs, a SIGTERM or SIGINT stops it at
+        the next check with a checkpoint there (``PackingInterrupted``).
 
     Returns
     -------
@@ -121,7 +123,10 @@ def generate(
     dem = dem or DemSettings()
     spec.validate()
     dem.validate()
-    with numba_threads(threads):
+    if checkpoint is None:
+        with numba_threads(threads):
+            return _generate(spec, dem, progress, force, grains)
+    with numba_threads(threads), INTERRUPTS.watching():  # a signal: a checkpoint, then stop
         return _generate(spec, dem, progress, force, grains, checkpoint)
 
 

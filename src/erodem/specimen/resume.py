@@ -24,6 +24,10 @@ values; the Python between them re-creates the engine's structure (grains added,
 removed, gravity, friction and stiffness set) as it did the first time. At the operation
 in progress the snapshot is restored and its loop goes on from its saved state.
 
+A SIGTERM or SIGINT (:data:`erodem.interrupts.INTERRUPTS`) stops a checkpointed packing at
+its next check, with a checkpoint there (:class:`PackingInterrupted`); a second signal ends
+the process at once.
+
 A checkpoint written for another request (sample, grading, packing, DEM settings) is
 refused, naming the file; one from another erodem version is resumed with a warning
 (the trajectory may then differ in round-off from an uninterrupted packing).
@@ -43,11 +47,13 @@ from typing import Any
 import numpy as np
 
 from erodem import __version__
+from erodem.interrupts import INTERRUPTS
 from erodem.io.statefile import read_state_file, write_state_file
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PACKING_CHECKPOINT_S", "Journal", "PackingCheckpoint", "journaled", "request_fingerprint"]
+__all__ = ["PACKING_CHECKPOINT_S", "Journal", "PackingCheckpoint", "PackingInterrupted", "PackingResumeError",
+           "journaled", "request_fingerprint"]
 
 #: wall time [s] between two packing checkpoints: what an interruption costs at most, against
 #: the write (30k grains: ~20 MB, under a second; a specimen of 1k grains packs in a minute
@@ -60,6 +66,32 @@ PACKING_FORMAT = 1
 
 class PackingResumeError(ValueError):
     """A packing checkpoint that does not fit the request, or a replay that left its path."""
+
+
+class PackingInterrupted(RuntimeError):
+    """A signal (SIGTERM, SIGINT: :data:`erodem.interrupts.INTERRUPTS`) stopped a
+    checkpointed packing at its next check, after a checkpoint there: resuming continues it.
+
+    Attributes
+    ----------
+    signum : int
+        The signal.
+    path : Path
+        The checkpoint written.
+    """
+
+    def __init__(self, signum: int, path: Path):
+        import signal
+
+        self.signum = int(signum)
+        self.path = Path(path)
+        name = signal.Signals(self.signum).name
+        super().__init__(f"interrupted by {name}; the packing's checkpoint is in {self.path}")
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code of a process ended by the signal: 128 + its number."""
+        return 128 + self.signum
 
 
 def request_fingerprint(spec, dem) -> str:
@@ -228,7 +260,10 @@ class Journal:
         """At a check of operation ``name``: write a checkpoint when one is due, with
         ``loop_state()`` (a picklable mapping from which the loop goes on)."""
         ck = self.checkpoint
-        if ck is None or self.depth != 1 or time.perf_counter() - self._last_save < ck.every_s:
+        if ck is None or self.depth != 1:
+            return
+        stop = INTERRUPTS.signum
+        if stop is None and time.perf_counter() - self._last_save < ck.every_s:
             return
         engine = self.runner.engine
         packing = {
@@ -246,6 +281,8 @@ class Journal:
                           "erodem_version": __version__, "time [s]": float(engine.time)},
                          compress=True)
         self._last_save = time.perf_counter()
+        if stop is not None:
+            raise PackingInterrupted(stop, ck.path)
 
     def _load(self, path: Path) -> None:
         try:
