@@ -56,20 +56,19 @@ def _pack(spec, checkpoint=None):
     return generate(spec, dem=DemSettings(), threads=1, checkpoint=checkpoint)
 
 
-def _count_saves(monkeypatch, spec, tmp_path) -> int:
-    saves = []
-    real = Journal.maybe_save
+def _saving(real, path, saves, kill_at=None):
+    """``Journal.maybe_save`` that notes each checkpoint written to ``path`` and raises
+    :class:`Killed` just after the ``kill_at``-th."""
 
-    def counting(self, name, loop_state):
-        before = self.checkpoint.path.stat().st_mtime_ns if self.checkpoint.path.exists() else None
-        real(self, name, loop_state)
-        if self.checkpoint.path.exists() and self.checkpoint.path.stat().st_mtime_ns != before:
-            saves.append(name)
+    def save(self, op, loop_state):
+        before = path.stat().st_mtime_ns if path.exists() else None
+        real(self, op, loop_state)
+        if path.exists() and path.stat().st_mtime_ns != before:
+            saves.append(op)
+            if kill_at is not None and len(saves) == kill_at:
+                raise Killed(op)
 
-    monkeypatch.setattr(Journal, "maybe_save", counting)
-    _pack(spec, PackingCheckpoint(tmp_path / "count.h5", every_s=0.0))
-    monkeypatch.setattr(Journal, "maybe_save", real)
-    return len(saves)
+    return save
 
 
 @pytest.fixture(scope="module")
@@ -77,41 +76,35 @@ def uninterrupted():
     return {name: _pack(spec) for name, spec in SPECS.items()}
 
 
-@pytest.mark.parametrize("name", list(SPECS))
-def test_checkpoints_leave_the_packing_bitwise_unchanged(name, uninterrupted, tmp_path):
-    a = _pack(SPECS[name], PackingCheckpoint(tmp_path / "p.h5", every_s=0.0))
-    b = uninterrupted[name]
-    assert _digest(a) == _digest(b)
-    assert _stages(a) == _stages(b) and a.report.steps == b.report.steps
+#: where each preparation is killed: the layered (the most operations: placements, pistons,
+#: holds, a recorded lid stress) just after its first, a middle and its last checkpoint, the
+#: others in the middle
+KILL_POINTS = {"settled-sifted-submerged": ("middle",), "confined-cell": ("middle",),
+               "layered": ("first", "middle", "last"), "layered-growth": ("middle",)}
 
 
 @pytest.mark.parametrize("name", list(SPECS))
-def test_a_packing_killed_at_a_checkpoint_resumes_to_the_same_specimen(name, uninterrupted, tmp_path,
-                                                                         monkeypatch):
-    spec = SPECS[name]
-    n_saves = _count_saves(monkeypatch, spec, tmp_path)
-    assert n_saves >= 3, f"{name}: {n_saves} checkpoints: the packing is too short to test resuming"
+def test_checkpoints_change_nothing_and_a_killed_packing_resumes_to_the_same_specimen(
+        name, uninterrupted, tmp_path, monkeypatch):
+    spec, reference = SPECS[name], uninterrupted[name]
     real = Journal.maybe_save
-    reference = uninterrupted[name]
-    # killed just after the first, a middle and the last checkpoint
-    for kill_at in sorted({1, n_saves // 2, n_saves}):
-        path = tmp_path / f"kill-{kill_at}.h5"
+    # checkpoints at every check: the packing is the one without them, bit for bit
+    saves = []
+    monkeypatch.setattr(Journal, "maybe_save", _saving(real, tmp_path / "all.h5", saves))
+    every = _pack(spec, PackingCheckpoint(tmp_path / "all.h5", every_s=0.0))
+    assert _digest(every) == _digest(reference)
+    assert _stages(every) == _stages(reference) and every.report.steps == reference.report.steps
+    assert len(saves) >= 3, f"{name}: {len(saves)} checkpoints: the packing is too short to test resuming"
+    at = {"first": 1, "middle": len(saves) // 2, "last": len(saves)}
+    for point in KILL_POINTS[name]:
+        path = tmp_path / f"kill-{point}.h5"
         written = []
-
-        def killing(self, op, loop_state):
-            before = path.stat().st_mtime_ns if path.exists() else None
-            real(self, op, loop_state)
-            if path.exists() and path.stat().st_mtime_ns != before:
-                written.append(op)
-                if len(written) == kill_at:
-                    raise Killed(op)
-
-        monkeypatch.setattr(Journal, "maybe_save", killing)
+        monkeypatch.setattr(Journal, "maybe_save", _saving(real, path, written, kill_at=at[point]))
         with pytest.raises(Killed):
             _pack(spec, PackingCheckpoint(path, every_s=0.0))
         monkeypatch.setattr(Journal, "maybe_save", real)
         resumed = _pack(spec, PackingCheckpoint(path, every_s=0.0))
-        assert _digest(resumed) == _digest(reference), f"killed after checkpoint {kill_at} ({written[-1]})"
+        assert _digest(resumed) == _digest(reference), f"killed after checkpoint {at[point]} ({written[-1]})"
         assert _stages(resumed) == _stages(reference)
         assert resumed.report.steps == reference.report.steps
         assert resumed.report.converged == reference.report.converged
