@@ -125,7 +125,11 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None)
         packed.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         print(f"{name}: packing ...", flush=True)
-        obtain_specimen(scenario, packed, scenario_path.parent)
+        try:
+            obtain_specimen(scenario, packed, scenario_path.parent)
+        except RunError as err:  # a signal (its checkpoint written) or a failed packing
+            print(f"{name}: packing stopped: {err}", flush=True)
+            return None
         print(f"{name}: packed in {time.perf_counter() - t0:.0f} s", flush=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not (run_dir / "specimen.h5").exists():
