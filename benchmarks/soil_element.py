@@ -16,8 +16,9 @@ settled-pgf.toml: packing, DEM, fluid, force model, outputs) and changes only th
 and the fluid cell size, so a difference is the container's. The scenarios are written to
 ``benchmarks/soil_element/`` (committed); the runs go to ``runs/soil-element/`` (one folder
 each, checkpointed every 10 ms). A second call resumes what is unfinished and skips what is
-done, so the study spans sessions; ``--only`` picks variants, ``--report`` only rewrites
-docs/soil-element.md from the runs there are (with the reading written by hand in
+done, so the study spans sessions; ``--only`` picks variants, ``--report`` rewrites
+docs/soil-element.md from the runs there are (only then: a new checkout lacks the finished
+runs' folders) (with the reading written by hand in
 ``benchmarks/soil_element/READING.md``), ``--extract`` keeps the classifier's columns of the
 finished runs in tests/data/soil-element/.
 
@@ -331,7 +332,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=sorted(PERIODIC) + sorted(SCALING) + sorted(EXPERIMENT),
                     help="variants (default: all)")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--report", action="store_true", help="only rewrite docs/soil-element.md")
+    ap.add_argument("--report", action="store_true",
+                    help="rewrite docs/soil-element.md from the runs there are (only when given)")
     ap.add_argument("--save-state", action="store_true",
                     help="only copy what resumes the unfinished variants (packing and run checkpoints, "
                          "series) into benchmarks/soil_element/state/, to commit between sessions")
@@ -353,8 +355,10 @@ def main(argv=None) -> int:
     if args.extract:
         for path in write_extracts():
             print(f"wrote {path}")
-    reading = SCENARIOS / "READING.md"
-    print(f"wrote {write_report(reading.read_text() if reading.exists() else '')}")
+    if args.report:  # only when asked: a new checkout's runs/ lacks the finished runs' folders,
+        # and a report written from it would drop their sections (their extracts stay)
+        reading = SCENARIOS / "READING.md"
+        print(f"wrote {write_report(reading.read_text() if reading.exists() else '')}")
     return 0
 
 
