@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     from erodem.specimen import DemSettings, Fraction, Grading, LayeredParameters, PackingParameters, SampleSpec
     from erodem.specimen.common import make_engine, submerged_gravity_factor
     from erodem.units import GRAVITY_M_S2
-    from erodem.specimen.measure import equilibrium_ratio, fines_share_profile, sample_height
+    from erodem.specimen.measure import contact_free_share, equilibrium_ratio, fines_share_profile, sample_height
     from erodem.specimen.pack import generate
 
     from erodem.specimen.settling import StageRunner
@@ -120,16 +120,10 @@ def main(argv=None) -> int:
     t = 0.0
     while True:
         share = fines_share_profile(s.x, s.radius, top, 4)
-        nb = engine.neighbors
-        touching = np.zeros(s.n, dtype=bool)
-        active = nb.half_overlap > 0.0
-        touching[nb.first[active]] = True
-        touching[nb.col[active]] = True
-        touching |= (engine.plane_fn > 0.0).any(axis=0)
         drop_f = 1e3 * float(np.mean(z0[fine] - s.x[fine, 2]))
         drop_c = 1e3 * float(np.mean(z0[~fine] - s.x[~fine, 2]))
         print(f"{t:6.3f} | {' / '.join(f'{x:.3f}' for x in share)} | {drop_f:8.3f} | {drop_c:8.3f} | "
-              f"{np.mean(~touching[fine]):.3f} | {equilibrium_ratio(engine):.2e}", flush=True)
+              f"{contact_free_share(engine, np.nonzero(fine)[0]):.3f} | {equilibrium_ratio(engine):.2e}", flush=True)
         if t >= args.time - 1e-12:
             break
         engine.run(steps)

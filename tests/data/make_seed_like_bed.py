@@ -49,6 +49,7 @@ def main(src: str, dst: str) -> None:
     else:
         raise SystemExit(f"not settled after {MAX_CHUNKS * CHUNK_STEPS} steps: ratio {ratio:.2e} "
                          f"(tol {RATIO_TOL}), max speed {speed:.2e} m/s (tol {SPEED_TOL}); nothing written")
+    assert ratio < RATIO_TOL and speed < SPEED_TOL  # the loop's criterion: at rest under damping
     print(f"settled under {submerged:.3f} g in {(k + 1) * CHUNK_STEPS} steps: ratio {ratio:.2e}, max speed {speed:.2e} m/s")
     st.v[:] = 0.0
     st.omega[:] = 0.0
@@ -65,9 +66,9 @@ def _check_at_rest(path, model, dt, submerged) -> None:
     sp.contacts.apply(eng)
     eng.run(CHUNK_STEPS)
     ratio, speed = eng.unbalanced_force_ratio(), float(np.linalg.norm(sp.state.v, axis=1).max())
-    if not (ratio < 10 * RATIO_TOL and speed < 10 * SPEED_TOL):
-        raise SystemExit(f"{path}: reloaded, not at rest after {CHUNK_STEPS} undamped steps "
-                         f"(ratio {ratio:.2e}, max speed {speed:.2e} m/s)")
+    assert ratio < 10 * RATIO_TOL and speed < 10 * SPEED_TOL, (
+        f"{path}: reloaded, not at rest after {CHUNK_STEPS} undamped steps "
+        f"(ratio {ratio:.2e}, max speed {speed:.2e} m/s)")
     print(f"{path}: reloaded at rest (ratio {ratio:.2e}, max speed {speed:.2e} m/s after {CHUNK_STEPS} steps)")
 
 

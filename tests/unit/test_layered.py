@@ -102,7 +102,8 @@ def test_each_layer_is_a_homogeneous_share_of_every_fraction():
 
 
 def _pre_split_pack():
-    """pack.py as it was before the split, loaded from git (skip without the history)."""
+    """pack.py as it was before the split, loaded from git; None in a shallow clone (which
+    cannot hold it: the test then checks the packing's physics only)."""
     try:
         src = subprocess.run(["git", "show", f"{PRE_SPLIT_COMMIT}:src/erodem/specimen/pack.py"],
                              cwd=REPO, capture_output=True, text=True, check=True).stdout
@@ -110,7 +111,7 @@ def _pre_split_pack():
         shallow = subprocess.run(["git", "rev-parse", "--is-shallow-repository"], cwd=REPO,
                                  capture_output=True, text=True).stdout.strip() == "true"
         if shallow:  # a shallow clone cannot hold the reference: the comparison cannot run
-            pytest.skip(f"shallow clone: {PRE_SPLIT_COMMIT} (the pre-split pack.py) is not in it")
+            return None
         pytest.fail(f"{PRE_SPLIT_COMMIT}:src/erodem/specimen/pack.py is not in this checkout's history")
     name = "erodem.specimen._pack_before_split"
     spec = importlib.util.spec_from_loader(name, loader=None)
@@ -134,10 +135,24 @@ TWO = Grading([Fraction.single(2e-3, 0.8, "coarse"), Fraction.single(1e-3, 0.2, 
                container_width=0.008, packing=PackingParameters(**SMALL)),
 ], ids=["tiny-settled", "settled-sifted-submerged", "confined", "confined-cell"])
 def test_the_split_leaves_settled_and_confined_bitwise_unchanged(spec):
+    from erodem.specimen import measure
     from erodem.specimen.pack import generate
 
     old = _pre_split_pack()
     a = generate(spec, dem=DemSettings(), threads=1)
+    # the packing's physics, with or without the reference: every grain inside the container
+    # (a wall overlap of at most the confined bound), no runaway overlap, each fraction's
+    # mass share within one of its largest grains of the grading's
+    s, r = a.state, a.report
+    assert measure.grains_outside(s.x, s.radius, spec.container_radius, None, overlap_ratio=0.15,
+                                  periodic=spec.periodic) == 0
+    assert r.max_overlap_ratio < 0.15
+    vol = s.radius**3
+    for k, f in enumerate(spec.grading.fractions):
+        share = vol[s.fraction == k].sum() / vol.sum()
+        assert share == pytest.approx(f.mass_fraction, abs=vol[s.fraction == k].max() / vol.sum())
+    if old is None:
+        return
     b = old.generate(spec, dem=DemSettings(), threads=1)
     digest = [hashlib.sha256(s.state.x.tobytes() + s.state.radius.tobytes()).hexdigest() for s in (a, b)]
     assert digest[0] == digest[1]
