@@ -209,3 +209,31 @@ def test_a_stop_request_checkpoints_stops_and_resumes_to_the_same_specimen(unint
     monkeypatch.setattr(Journal, "maybe_save", real)
     resumed = _pack(SPECS[name], PackingCheckpoint(path, every_s=1e9))
     assert _digest(resumed) == _digest(uninterrupted[name])
+
+
+def test_fingerprint_reads_the_request_not_its_spelling():
+    """A checkpoint's digest changes with what the request asks for, not with keys left at
+    their defaults or a preparation's unused keys: a key added to a later erodem at its
+    default keeps a checkpoint valid (the study's periodic-2x packing was refused once when
+    ``layered.compaction`` was added)."""
+    from dataclasses import replace
+
+    from erodem.specimen.resume import request_fingerprint
+
+    base = SPECS["settled-sifted-submerged"]
+    dem = DemSettings()
+    digest = request_fingerprint(base, dem)
+    # the same request spelled with its defaults written out
+    spelled = replace(base, layered=LayeredParameters(), preparation="settled")
+    assert request_fingerprint(spelled, dem) == digest
+    # the layered keys of a settled specimen are not read by it
+    assert request_fingerprint(replace(base, layered=LayeredParameters(layers=5)), dem) == digest
+    # but they are part of a layered one's request
+    lay = SPECS["layered"]
+    assert request_fingerprint(replace(lay, layered=LayeredParameters(layers=3)), dem) \
+        != request_fingerprint(lay, dem)
+    # and every setting that differs changes it
+    assert request_fingerprint(replace(base, seed=4), dem) != digest
+    assert request_fingerprint(replace(base, porosity=0.44), dem) != digest
+    assert request_fingerprint(replace(base, packing=replace(base.packing, max_steps=3001)), dem) != digest
+    assert request_fingerprint(base, DemSettings(effective_modulus=2e8)) != digest

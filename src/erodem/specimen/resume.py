@@ -40,11 +40,13 @@ import hashlib
 import logging
 import pickle
 import time
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from erodem import __version__
 from erodem.interrupts import INTERRUPTS
@@ -96,8 +98,62 @@ class PackingInterrupted(RuntimeError):
 
 def request_fingerprint(spec, dem) -> str:
     """A digest of the packing request (the sample request and the run's DEM settings): a
-    checkpoint resumes only the request that wrote it."""
-    return hashlib.sha256(repr((spec, dem)).encode()).hexdigest()[:16]
+    checkpoint resumes only the request that wrote it.
+
+    The digest is taken over what the request says, not over how this erodem spells it:
+    a setting at its default is left out (so a key added to a later erodem, at its default,
+    keeps an older checkpoint valid), and so are the layered keys of another preparation,
+    which it does not read. A setting given a value other than its default, or a default
+    that changed, still changes the digest.
+    """
+    if getattr(spec, "preparation", "layered") != "layered" and hasattr(spec, "layered"):
+        spec = dataclasses.replace(spec, layered=type(spec.layered)())
+    return hashlib.sha256(repr(_canonical((spec, dem))).encode()).hexdigest()[:16]
+
+
+def _canonical(value):
+    """``value`` as nested tuples of its non-default fields (dataclasses and pydantic models;
+    arrays element by element)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        kept = []
+        for f in dataclasses.fields(value):
+            v = getattr(value, f.name)
+            if f.default is not dataclasses.MISSING:
+                default = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                default = f.default_factory()
+            else:
+                default = dataclasses.MISSING
+            if default is not dataclasses.MISSING and _same(v, default):
+                continue
+            kept.append((f.name, _canonical(v)))
+        return (type(value).__name__, tuple(kept))
+    if isinstance(value, BaseModel):
+        kept = []
+        for name, info in type(value).model_fields.items():
+            v = getattr(value, name)
+            if not info.is_required() and _same(v, info.get_default(call_default_factory=True)):
+                continue
+            kept.append((name, _canonical(v)))
+        return (type(value).__name__, tuple(kept))
+    if isinstance(value, (tuple, list)):
+        return tuple(_canonical(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((repr(k), _canonical(v)) for k, v in value.items()))
+    if isinstance(value, np.ndarray):
+        return ("array", value.dtype.str, value.shape, tuple(value.ravel().tolist()))
+    return repr(value)
+
+
+def _same(a, b) -> bool:
+    """Whether a setting equals its default (arrays element by element)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape \
+            and bool(np.array_equal(a, b))
+    try:
+        return type(a) is type(b) and bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass
