@@ -35,12 +35,12 @@ refused, naming the file; one from another erodem version is resumed with a warn
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import logging
 import pickle
 import time
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
