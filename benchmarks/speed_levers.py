@@ -2,14 +2,16 @@
 
 Builds the coupled model of a scenario twice from one specimen file (the quick default by
 default; ``--scenario`` e.g. examples/prototype-ramp.toml), one with the exact kernels and
-one with the lever (``--lever fast_math``: ``DEMEngine.fast_math = True``), warms both up,
+one with the lever (``--lever fast_math``: ``DEMEngine.fast_math = True``; ``--lever
+drag_update``: ``coupling.drag_update = "exchange"``, the drag coefficient held over each
+exchange), warms both up,
 then runs ``--exchanges`` exchanges on each, alternately, ``--rounds`` times. Printed per
 round: wall and process-CPU milliseconds per exchange of each, and the ratio exact / lever
 (> 1: the lever is faster); then the medians. The CPU ratio is the steadier one on a shared
 machine (the 2-thread prototype's CPU time counts both threads).
 
 usage: python benchmarks/speed_levers.py SPECIMEN.h5 [--scenario TOML] [--threads 1]
-       [--exchanges 100] [--rounds 4] [--gradient I] [--lever fast_math]
+       [--exchanges 100] [--rounds 4] [--gradient I] [--lever fast_math|drag_update]
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numba  # noqa: E402
 
-LEVERS = ("fast_math",)
+LEVERS = ("fast_math", "drag_update")
 
 
 def _model(sc, specimen_file: str, threads: int, gradient: float | None, lever: str | None):
@@ -37,6 +39,9 @@ def _model(sc, specimen_file: str, threads: int, gradient: float | None, lever: 
         model.gradient = gradient
     if lever == "fast_math":
         model.engine.fast_math = True
+    elif lever == "drag_update":
+        model.drag_update = "exchange"
+        model.engine.hold_drag = True
     return model
 
 

@@ -309,6 +309,11 @@ class DEMEngine:
         self.fluid_density = WATER_DENSITY_KG_M3
         self.fluid_viscosity = WATER_VISCOSITY_PA_S
         self.drag_law = "none"
+        #: hold each grain's drag coefficient beta over an exchange (``coupling.drag_update
+        #: = "exchange"``): the law is evaluated at the first step after :meth:`set_fluid`,
+        #: then f_d = beta (u - v) with the current velocity; False: the law every step
+        self.hold_drag = False
+        self._beta_fresh = False
         # per-thread force/moment buffers of the pair pass (sized at the next step)
         self._buf_f = np.zeros((0, 0, 3))
         self._buf_t = np.zeros((0, 0, 3))
@@ -464,9 +469,14 @@ class DEMEngine:
             plane_pass_radius=self.walls.plane_pass_radius())
         fluid = bundles.Fluid(
             f_ext=g.f_ext, u=g.fluid_u, porosity=g.fluid_n, drag=g.drag, drag_beta=g.drag_beta,
-            density=self.fluid_density, viscosity=self.fluid_viscosity)
-        return leapfrog.step_kernels(self.drag_law, self.fast_math)(
+            density=self.fluid_density, viscosity=self.fluid_viscosity,
+            hold_beta=int(self.hold_drag and self._beta_fresh))
+        if self.hold_drag and not self._beta_fresh:
+            nsteps = 1  # the exchange's first step evaluates the law, the rest hold its beta
+        done = leapfrog.step_kernels(self.drag_law, self.fast_math)(
             parallel, nsteps, ctl, self._params, grains, contacts, walls, fluid, self._status)
+        self._beta_fresh = self.hold_drag
+        return done
 
     def _raise_blowup(self) -> None:
         st = self._status
@@ -674,7 +684,7 @@ class DEMEngine:
             "clock": self.clock.checkpoint_state(),
             "timestep": self.timestep_record.checkpoint_state(),
             "fluid": {"drag_law": self.drag_law, "density": self.fluid_density,
-                      "viscosity": self.fluid_viscosity},
+                      "viscosity": self.fluid_viscosity, "beta_fresh": int(self._beta_fresh)},
             "pairs": {"first": nb.first, "second": nb.col, "shear": nb.shear},
         }
 
@@ -693,6 +703,9 @@ class DEMEngine:
         self.drag_law = drag_law(str(fluid["drag_law"])).name
         self.fluid_density = float(fluid["density"])
         self.fluid_viscosity = float(fluid["viscosity"])
+        # whether the held coefficients are this exchange's (hold_drag is the model's
+        # setting, not the checkpoint's; checkpoints before coupling.drag_update: no)
+        self._beta_fresh = bool(int(fluid.get("beta_fresh", 0)))
         self._invalidate()
         self._check_cell(self.state.radius)
         self.neighbors = self._build_list(None)
@@ -813,6 +826,7 @@ class DEMEngine:
         self.fluid_density = float(density)
         self.fluid_viscosity = float(viscosity)
         self.drag_law = drag
+        self._beta_fresh = False  # a held drag coefficient is taken afresh at the next step
 
     # -------------------------------------------------------- diagnostics
     def energy(self) -> dict[str, float]:

@@ -103,6 +103,8 @@ def test_gradient_schedules():
      "output.checkpoint_intervals = 0.01: unknown key; did you mean 'checkpoint_interval'?"),
     ("porosity = 0.35", 'porosity = 0.35\ngrains = "g.csv"', "sample.grains = 'g.csv': unknown key; renamed: use 'file'"),
     ("interval = 100", 'interval = 100\ndrag = "ergun"', "coupling.drag = 'ergun': Input should be 'di_felice' or 'none'"),
+    ("interval = 100", 'interval = 100\ndrag_update = "sometimes"',
+     "coupling.drag_update = 'sometimes': Input should be 'step' or 'exchange'"),
     ("name = ", "nmae = ", "nmae = 'test model, i = 4': unknown key; did you mean 'name'?"),
 ])
 def test_every_table_refuses_with_the_rule_or_the_nearest_key(old, new, expect):

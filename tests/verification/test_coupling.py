@@ -166,7 +166,7 @@ def test_fixed_bed_transient_flux_equals_1d_balance_root(gradient, fluid_dt, exc
 
 
 # ----------------------------------------------------------------------------- settling
-def _settling(d, cell, dem_dt, interval, duration):
+def _settling(d, cell, dem_dt, interval, duration, drag_update="step"):
     """One quartz grain released from rest near the top of a water column of one cell width.
 
     The grid is a single column of cubic cells of edge ``cell`` (``n_lateral = 1``) round a
@@ -180,18 +180,21 @@ def _settling(d, cell, dem_dt, interval, duration):
     state = ParticleState.from_arrays(x0, 0.5 * d, RHO_S)
     engine = DEMEngine(state, WallSet(), LinearContactModel(effective_modulus=1e6), dt=dem_dt,
                        skin=0.5 * cell)  # fmt: skip
-    model = CoupledModel(engine, grid, interval=interval, gradient=0.0, method="polyhedron")
+    model = CoupledModel(engine, grid, interval=interval, gradient=0.0, method="polyhedron",
+                         drag_update=drag_update)
     model.advance(duration)
     return model
 
 
+@pytest.mark.parametrize("drag_update", ["step", "exchange"])
 @pytest.mark.parametrize(
     "d, cell, dem_dt, interval, duration",
     [(0.75e-3, 0.01, 2e-6, 10, 0.1), (7.5e-3, 0.04, 1e-5, 10, 0.4)],
     ids=["d=0.75mm", "d=7.5mm"],
 )
-def test_single_grain_reaches_terminal_velocity(d, cell, dem_dt, interval, duration):
-    """Terminal velocity within 2 % of the drag law's at n = 1 (0.1098 / 0.5721 m/s).
+def test_single_grain_reaches_terminal_velocity(d, cell, dem_dt, interval, duration, drag_update):
+    """Terminal velocity within 2 % of the drag law's at n = 1 (0.1098 / 0.5721 m/s), with
+    the law evaluated every step or its coefficient held over each exchange.
 
     Two-way coupling makes the result depend on the cell size: the grain's cell holds
     n = 1 - V_grain / V_cell < 1 (more drag through n^(2 - chi)), and the drag's reaction
@@ -202,7 +205,7 @@ def test_single_grain_reaches_terminal_velocity(d, cell, dem_dt, interval, durat
     law at the grain's own porosity more tightly.
     """
     assert _terminal_velocity(d, 1.0) == pytest.approx(TERMINAL_VELOCITY[d], rel=FOUR_SIG)
-    model = _settling(d, cell, dem_dt, interval, duration)
+    model = _settling(d, cell, dem_dt, interval, duration, drag_update)
     eng = model.engine
     v = eng.state.v[0]
     assert v[2] < 0.0 and abs(v[0]) + abs(v[1]) < 1e-9

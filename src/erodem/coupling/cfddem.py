@@ -27,7 +27,9 @@ performs one exchange at the current time *t*:
    counted exactly once; with ``pressure_gradient_force=False``, the seed-comparison
    variant, buoyancy ``-rho_f V_i g`` alone). Until the next exchange these are frozen and the DEM kernel
    re-evaluates the drag (the registered law ``drag``, Di Felice by default) every step
-   from the grain's current velocity.
+   from the grain's current velocity (``drag_update = "step"``), or holds each grain's
+   coefficient beta of the exchange's first step and applies beta (u - v) with the current
+   velocity (``"exchange"``).
 
 Force balance: with the same weights, ``sum_c V_c beta_c (u_c - vbar_c) = sum_g beta_g
 (u_g - v_g)``, so the reaction the fluid receives equals the drag the grains receive for the
@@ -76,6 +78,11 @@ if TYPE_CHECKING:
 #: squeeze force on the grains is then unstable where ``(1 - n) beta dt_f / (n^2 rho_s) > 2``);
 #: ``"none"`` no storage term (the fluid sees the current porosity, grains displace no water).
 POROSITY_RATES = ("implicit", "exchange", "none")
+
+#: How often the DEM evaluates the drag law (``coupling.drag_update``): ``"step"`` every
+#: step; ``"exchange"`` at the exchange's first step, each grain's coefficient then held
+#: with its current velocity until the next exchange
+DRAG_UPDATES = ("step", "exchange")
 
 #: Default time constant [s] of the low-pass filter on the porosity the fluid sees. It must
 #: be longer than the events the coarse grid cannot resolve - a coarse grain's collision
@@ -314,6 +321,12 @@ class CoupledModel:
     drag : str
         A registered drag law (:data:`erodem.coupling.drag.DRAG_LAWS`; ``"none"``, the null
         law: pressure-gradient force and buoyancy only).
+    drag_update : {"step", "exchange"}
+        ``"step"`` (default): the DEM kernel evaluates the drag law every step from the
+        grain's current velocity. ``"exchange"``: at the first step after an exchange, then
+        each grain's coefficient beta = |f_d| / |u - v| is held until the next one and the
+        drag is beta (u - v) with the current velocity (the coupling interval of CFDEM;
+        the law's transcendentals once an exchange; docs/fluid.md section 11).
     porosity_rate : {"implicit", "exchange", "none"}
         How the grains' motion enters the fluid's storage term dn/dt (:data:`POROSITY_RATES`).
     porosity_filter_time : float, optional
@@ -346,6 +359,7 @@ class CoupledModel:
         method: str = "exact",
         porosity_floor: float = POROSITY_FLOOR,
         drag: str = "di_felice",
+        drag_update: str = "step",
         porosity_rate: str = "implicit",
         porosity_filter_time: float | None = None,
         erosion_height: float | None = None,
@@ -356,6 +370,8 @@ class CoupledModel:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         drag_law(drag)  # a registered law, or ValueError naming them
+        if drag_update not in DRAG_UPDATES:
+            raise ValueError(f"drag_update must be one of {DRAG_UPDATES}, got {drag_update!r}")
         if int(interval) < 1:
             raise ValueError(f"interval = {interval!r}; must be >= 1 DEM step")
         if solver is not None and solver.grid is not grid:
@@ -375,6 +391,8 @@ class CoupledModel:
         self.method = method
         self.porosity_floor = float(porosity_floor)
         self.drag = drag
+        self.drag_update = drag_update
+        engine.hold_drag = drag_update == "exchange"
         self.porosity_rate = porosity_rate
         self.porosity_filter_time = (
             DEFAULT_POROSITY_FILTER_TIME_S if porosity_filter_time is None else float(porosity_filter_time)

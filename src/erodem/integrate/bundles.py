@@ -118,6 +118,10 @@ class Fluid(NamedTuple):
     #: fluid density [kg m-3] and dynamic viscosity [Pa s]
     density: float
     viscosity: float
+    #: 1: the drag coefficient ``drag_beta`` of the exchange's first step is held over the
+    #: exchange, f_d = beta (u - v) with the grain's current velocity (a grain without one,
+    #: beta = 0, evaluates the law); 0: the law every step (``coupling.drag_update``)
+    hold_beta: int = 0
 
 
 class StepControls(NamedTuple):

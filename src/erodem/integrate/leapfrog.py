@@ -242,6 +242,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
     beta_out = fluid.drag_beta
     rho_f = fluid.density
     mu_f = fluid.viscosity
+    hold_beta = fluid.hold_beta
     n = x.shape[0]
     nplanes = plane_point.shape[0]
     ncyl = cyl_center.shape[0]
@@ -255,10 +256,16 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
         tx = 0.0
         ty = 0.0
         tz = 0.0
-        gx, gy, gz, beta = drag_law(
-            fluid_u[i, 0] - v[i, 0], fluid_u[i, 1] - v[i, 1], fluid_u[i, 2] - v[i, 2],
-            fluid_n[i], ri, rho_f, mu_f,
-        )
+        if hold_beta != 0 and beta_out[i] > 0.0:  # the exchange's coefficient, today's slip
+            beta = beta_out[i]
+            gx = beta * (fluid_u[i, 0] - v[i, 0])
+            gy = beta * (fluid_u[i, 1] - v[i, 1])
+            gz = beta * (fluid_u[i, 2] - v[i, 2])
+        else:
+            gx, gy, gz, beta = drag_law(
+                fluid_u[i, 0] - v[i, 0], fluid_u[i, 1] - v[i, 1], fluid_u[i, 2] - v[i, 2],
+                fluid_n[i], ri, rho_f, mu_f,
+            )
         drag_out[i, 0] = gx
         drag_out[i, 1] = gy
         drag_out[i, 2] = gz

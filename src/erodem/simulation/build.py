@@ -199,6 +199,7 @@ def build_model(scenario: Scenario, specimen):
     model = CoupledModel(engine, grid, solver, interval=sc.exchange_interval or round(sc.fluid_timestep / engine.dt),
                          gradient=GradientSchedule.from_config(sc.loading.gradient),
                          method=sc.fluid.porosity_method, drag=sc.coupling.drag,
+                         drag_update=sc.coupling.drag_update,
                          porosity_rate=sc.coupling.porosity_rate,
                          porosity_filter_time=sc.coupling.porosity_filter_time,
                          pressure_gradient_force=sc.coupling.pressure_gradient_force,
