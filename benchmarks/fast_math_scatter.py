@@ -1,9 +1,13 @@
-"""Fast-math kernels against the exact ones on a whole scenario, within the replicate scatter
+"""A round-off lever against the exact default on a whole scenario, within the replicate scatter
 (issue 24: a lever that changes round-off must leave the bulk series within their noise).
+
+The lever (``--lever``): ``fast_math`` (the default: ``DEMEngine.fast_math`` on) or
+``drag_update`` (``coupling.drag_update = "exchange"``: the drag coefficient held over each
+exchange, which changes the physics slightly as well as the round-off).
 
 Four runs of a scenario (default: the embedded quick default), each in its own process,
 two at a time (one Numba thread each, so the pair shares the 2 cores alike): ``exact`` and
-``fast`` (``DEMEngine.fast_math`` on), then their replicates, each with the porosity filter
+``fast`` (the lever on), then their replicates, each with the porosity filter
 time perturbed by 2e-7 of itself, as benchmarks/auto_timestep.py does. Grain paths are
 chaotic, so two runs of one kernel set differ; that difference is the replicate scatter.
 Fast-math passes where, for every bulk series, its RMS difference from the exact run is no
@@ -12,7 +16,7 @@ conclusion (initiation and skeleton gradients, the fraction lost first) is the s
 Printed also: each run's ``wall_time_s`` and the ratio exact / fast of the runs that ran
 side by side.
 
-    python benchmarks/fast_math_scatter.py [SCENARIO] --specimen FILE [--runs DIR]
+    python benchmarks/fast_math_scatter.py [SCENARIO] --specimen FILE [--runs DIR] [--lever drag_update]
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from auto_timestep import PERTURBATION, SCATTER_FACTOR, SERIES, _rms  # noqa: E402
 
-#: one run in a child process: argv = scenario-or-"-", run folder, specimen, fast (0/1), perturb (0/1)
+#: one run in a child process: argv = scenario-or-"-", run folder, specimen, lever on (0/1),
+#: perturb (0/1), lever name
 CHILD = r"""
 import os, shutil, sys
 os.environ["NUMBA_NUM_THREADS"] = "1"
@@ -39,10 +44,13 @@ from erodem.config.scenario import load_scenario, parse_scenario_text
 from erodem.coupling.cfddem import DEFAULT_POROSITY_FILTER_TIME_S
 from erodem.engine import DEMEngine
 from erodem.simulation import DEFAULT_SCENARIO, Simulation
-scenario, run_dir, specimen, fast, perturb = sys.argv[1:6]
-DEMEngine.__init__.__kwdefaults__["fast_math"] = fast == "1"
+scenario, run_dir, specimen, fast, perturb, lever = sys.argv[1:7]
 text = DEFAULT_SCENARIO if scenario == "-" else open(scenario).read()
 sc = parse_scenario_text(DEFAULT_SCENARIO) if scenario == "-" else load_scenario(scenario)
+if lever == "fast_math":
+    DEMEngine.__init__.__kwdefaults__["fast_math"] = fast == "1"
+elif fast == "1":
+    sc = sc.model_copy(update={"coupling": sc.coupling.model_copy(update={"drag_update": "exchange"})})
 if perturb == "1":
     filt = sc.coupling.porosity_filter_time
     filt = DEFAULT_POROSITY_FILTER_TIME_S if filt is None else filt
@@ -64,6 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("scenario", nargs="?", help="scenario TOML (default: the quick default)")
     ap.add_argument("--specimen", required=True, help="the packed specimen (specimen.h5)")
     ap.add_argument("--runs", type=Path, default=Path("fast-math-runs"))
+    ap.add_argument("--lever", choices=("fast_math", "drag_update"), default="fast_math")
     args = ap.parse_args(argv)
     scen = args.scenario or "-"
     dirs = {name: args.runs / name for name, _, _ in RUNS}
@@ -75,13 +84,13 @@ def main(argv=None) -> int:
                 continue
             print(f"running {name} ...", flush=True)
             procs.append(subprocess.Popen([sys.executable, "-c", CHILD, scen, str(dirs[name]),
-                                           args.specimen, fast, perturb]))
+                                           args.specimen, fast, perturb, args.lever]))
         if any(p.wait() != 0 for p in procs):
             print("a run failed")
             return 2
     s = {n: read_series(d / "timeseries.csv") for n, d in dirs.items()}
     summ = {n: json.loads((d / "summary.json").read_text()) for n, d in dirs.items()}
-    print(f"fast-math against exact, replicate scatter from a {PERTURBATION:g} perturbation")
+    print(f"{args.lever} ('fast') against exact, replicate scatter from a {PERTURBATION:g} perturbation")
     print(f"{'series':>20} {'fast-exact':>11} {'scatter exact':>14} {'scatter fast':>13} {'ratio':>6}")
     failed = []
     for c in SERIES:

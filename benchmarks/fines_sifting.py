@@ -52,6 +52,8 @@ def main(argv=None) -> int:
                     help="the piston's stress [Pa] (default: sample.layered.compaction_stress)")
     ap.add_argument("--placement-solid-fraction", type=float, default=None,
                     help="solid fraction of a layer's loose band (default: LAYER_PLACEMENT_SOLID_FRACTION)")
+    ap.add_argument("--effective-modulus", type=float, default=None,
+                    help="E* [Pa] of the packing and the hold (default: the run's, 1e8)")
     args = ap.parse_args(argv)
 
     import numba
@@ -99,11 +101,12 @@ def main(argv=None) -> int:
                       layered=LayeredParameters(layers=args.layers, **layer_keys),
                       packing=PackingParameters(final_steps=200))
     t0 = time.perf_counter()
-    specimen = generate(spec, dem=DemSettings(), threads=args.threads)
+    dem = DemSettings() if args.effective_modulus is None else DemSettings(effective_modulus=args.effective_modulus)
+    specimen = generate(spec, dem=dem, threads=args.threads)
     rep = specimen.report
     print(f"{args.soil} (seed {args.seed}, {args.layers} layers in {height * 1e3:.0f} mm, "
           f"{spec.layered.compaction}, piston "
-          f"{spec.layered.compaction_stress:g} Pa): {specimen.state.n} grains, n {rep.porosity:.3f}, packed in {time.perf_counter() - t0:.0f} s "
+          f"{spec.layered.compaction_stress:g} Pa, E* {dem.effective_modulus:g} Pa): {specimen.state.n} grains, n {rep.porosity:.3f}, packed in {time.perf_counter() - t0:.0f} s "
           f"(settling cut at {args.settle_steps} steps a stage; ratio {rep.unbalanced_force_ratio:.2e})", flush=True)
     engine = make_engine(specimen, dt=None, local_damping=spec.packing.local_damping)
     engine.dt = 0.9 * min(engine.critical_timestep().critical, 50 * specimen.dem.timestep)

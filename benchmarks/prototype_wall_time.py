@@ -12,8 +12,15 @@ step may be smaller), times one checkpoint and one snapshot, and projects the wh
 The series rows are inside the windows (their interval is the scenario's). The last line is
 ``projected wall time of SCENARIO: X min on T threads``.
 
+With ``--lammps-rate R`` (LAMMPS's 40k case on 2 ranks measured the same hour, particle-steps
+per second: ``bash ../shared/peers/run.sh 40k 1 2``) it also prints the time read on the
+reference machine, T x R / :data:`REFERENCE_LAMMPS_RATE` (issue 24: these VMs drift 2-3x by day).
+``--drag-update exchange`` runs the windows with the drag coefficient held over each exchange
+(``coupling.drag_update``; default: the scenario's).
+
 usage: python benchmarks/prototype_wall_time.py [SCENARIO] [--threads 2] [--window 0.004]
-                                                [--specimen FILE]
+                                                [--specimen FILE] [--lammps-rate R]
+                                                [--drag-update step|exchange]
 """
 
 from __future__ import annotations
@@ -72,7 +79,13 @@ def _ramp(sc) -> list[tuple[float, float]]:
     return [(i_of(0.5 * (t0 + t1)), t1 - t0) for t0, t1 in zip(times[:-1], times[1:])]
 
 
-def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Path):
+#: LAMMPS's 40k case on 2 ranks on the reference machine (the quiet session of 2026-12-15),
+#: particle-steps per second: a wall time T measured beside a LAMMPS rate R reads T R / this
+REFERENCE_LAMMPS_RATE = 1.4e7
+
+
+def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Path,
+            drag_update: str | None = None):
     """Wall seconds per simulated second at ``gradient``, and the DEM steps per fluid step."""
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
@@ -80,6 +93,8 @@ def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Pa
     doc = sc.to_toml_dict()
     doc["sample"] = {"file": str(specimen_file)}
     doc["loading"] = {"gradient": {"kind": "constant", "value": gradient}, "duration": window}
+    if drag_update is not None:
+        doc.setdefault("coupling", {})["drag_update"] = drag_update
     sim = Simulation(load_scenario(doc), run_dir)
     model = sim.build()
     model.advance(n_exchanges=WARMUP_EXCHANGES)
@@ -125,6 +140,10 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="Numba threads (default 2)")
     ap.add_argument("--window", type=float, default=4e-3, help="simulated seconds per window (default 4 ms)")
     ap.add_argument("--specimen", help="a packed specimen to use instead of the cache")
+    ap.add_argument("--lammps-rate", type=float, default=None,
+                    help="LAMMPS 40k on 2 ranks measured the same hour [particle-steps/s]: normalise")
+    ap.add_argument("--drag-update", choices=("step", "exchange"), default=None,
+                    help="coupling.drag_update for the windows (default: the scenario's)")
     args = ap.parse_args(argv)
 
     import numba
@@ -142,7 +161,8 @@ def main(argv=None) -> int:
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for g in sorted({g_first, g_last}):
-            rate, per_exchange, n, sim, model = _window(sc, specimen_file, g, args.window, Path(tmp) / f"i{g:g}")
+            rate, per_exchange, n, sim, model = _window(sc, specimen_file, g, args.window, Path(tmp) / f"i{g:g}",
+                                                        args.drag_update)
             rates[g] = rate
             print(f"i = {g:g}: {rate:.4g} s wall per simulated s, {per_exchange:.1f} DEM steps per fluid "
                   f"step ({n * per_exchange / model.fluid_dt / rate:.3g} particle-steps/s)", flush=True)
@@ -161,7 +181,12 @@ def main(argv=None) -> int:
     print(f"seepage {seepage / 60:.1f} min + checkpoints and snapshots {outputs / 60:.1f} min "
           f"(packing not included: {'cached' if not args.specimen else 'given'} specimen)")
     print(f"projected wall time of {args.scenario.relative_to(HERE.parent) if args.scenario.is_relative_to(HERE.parent) else args.scenario}: "
-          f"{total / 60:.1f} min on {args.threads} threads")
+          f"{total / 60:.1f} min on {args.threads} threads"
+          + (f", drag_update = {args.drag_update!r}" if args.drag_update else ""))
+    if args.lammps_rate:
+        factor = args.lammps_rate / REFERENCE_LAMMPS_RATE
+        print(f"normalised to the reference machine (LAMMPS 40k 2 ranks {args.lammps_rate:.3g} now / "
+              f"{REFERENCE_LAMMPS_RATE:.2g}): {total / 60 * factor:.1f} min")
     return 0
 
 

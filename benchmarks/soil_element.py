@@ -90,6 +90,9 @@ def scenario_doc(width: float, duration: float) -> dict:
     doc["sample"]["container"] = {"kind": "periodic", "width": width, "height": height}
     doc["fluid"]["cell_size"] = FLUID_CELL_M
     doc["loading"]["duration"] = duration
+    # the drag law every step, as the tube variant and periodic-1x ran (before the held
+    # coefficient became the default, 2026-12-23): the containers compare like with like
+    doc.setdefault("coupling", {})["drag_update"] = "step"
     return doc
 
 

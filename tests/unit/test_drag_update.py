@@ -1,6 +1,6 @@
-"""``coupling.drag_update``: the drag law every DEM step ("step", the default) or each
-grain's drag coefficient from the exchange's first step, held with its current velocity
-("exchange"). The held drag is beta (u - v) to round-off, the law is evaluated afresh after
+"""``coupling.drag_update``: each grain's drag coefficient from the exchange's first step,
+held with its current velocity ("exchange", the default), or the drag law every DEM step
+("step"). The held drag is beta (u - v) to round-off, the law is evaluated afresh after
 each exchange, a settling grain's velocity history follows the every-step law's closely,
 and a run checkpointed mid-way resumes to the same bits."""
 
@@ -64,7 +64,7 @@ def test_held_coefficient_is_the_laws_at_the_first_step_then_kept(seed):
     np.testing.assert_array_equal(engine.drag_beta, fresh)
 
 
-def test_every_step_law_is_the_default():
+def test_step_mode_evaluates_the_law_every_step():
     engine = _grain_in_flow(1)
     engine.hold_drag = False
     s = engine.state
@@ -112,3 +112,12 @@ def test_checkpointed_run_resumes_to_the_same_bits_with_held_drag():
     np.testing.assert_array_equal(resumed.engine.state.v, cut.engine.state.v)
     np.testing.assert_array_equal(resumed.engine.state.x, cut.engine.state.x)
     assert resumed.engine.state.v[0, 2] != 0.0
+
+
+def test_held_coefficient_is_the_coupled_default():
+    assert _settling_model("exchange").engine.hold_drag
+    assert not _settling_model("step").engine.hold_drag
+    grid = FluidGrid(radius=0.005, sample_height=0.04, cell_size=0.01, headroom=0.0, n_lateral=1)
+    state = ParticleState.from_arrays([[0.0, 0.0, 0.02]], 0.3e-3, RHO_S)
+    model = CoupledModel(DEMEngine(state, WallSet(), dt=1e-6), grid)
+    assert model.drag_update == "exchange" and model.engine.hold_drag

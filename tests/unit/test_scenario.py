@@ -104,7 +104,7 @@ def test_gradient_schedules():
     ("porosity = 0.35", 'porosity = 0.35\ngrains = "g.csv"', "sample.grains = 'g.csv': unknown key; renamed: use 'file'"),
     ("interval = 100", 'interval = 100\ndrag = "ergun"', "coupling.drag = 'ergun': Input should be 'di_felice' or 'none'"),
     ("interval = 100", 'interval = 100\ndrag_update = "sometimes"',
-     "coupling.drag_update = 'sometimes': Input should be 'step' or 'exchange'"),
+     "coupling.drag_update = 'sometimes': Input should be 'exchange' or 'step'"),
     ("name = ", "nmae = ", "nmae = 'test model, i = 4': unknown key; did you mean 'name'?"),
 ])
 def test_every_table_refuses_with_the_rule_or_the_nearest_key(old, new, expect):

@@ -52,7 +52,7 @@ from erodem.config.types import (
     choice,
 )
 from erodem.contact.linear import CONTACT_MODELS
-from erodem.coupling.drag import DRAG_LAWS
+from erodem.coupling.drag import DEFAULT_DRAG_UPDATE, DRAG_LAWS, DRAG_UPDATES
 from erodem.units import (
     DEFAULT_EFFECTIVE_MODULUS_PA,
     DEFAULT_EXCHANGE_INTERVAL,
@@ -451,10 +451,11 @@ class Coupling(_Section):
     interval: Count | None = Field(None, description="DEM steps per fluid step (default 100; "
                                                      'follows the step with dem.timestep = "auto")')
     drag: choice(*DRAG_LAWS) = Field("di_felice", description="registered drag law ('none': no drag)")
-    drag_update: Literal["step", "exchange"] = Field(
-        "step", description="'step': the drag law every DEM step; 'exchange': each grain's drag "
-                            "coefficient from the exchange's first step, held with its current "
-                            "velocity (CFDEM's coupling interval; docs/fluid.md section 11)"
+    drag_update: choice(*DRAG_UPDATES) = Field(
+        DEFAULT_DRAG_UPDATE, description="'exchange': each grain's drag coefficient from the exchange's "
+                                         "first step, held with its current velocity (CFDEM's coupling "
+                                         "interval); 'step': the drag law every DEM step (docs/fluid.md "
+                                         "section 11)"
     )
     porosity_rate: Literal["implicit", "exchange", "none"] = Field(
         "implicit", description="how grain motion enters the fluid's dn/dt (docs/fluid.md section 8)"

@@ -26,10 +26,10 @@ performs one exchange at the current time *t*:
    (pressure-gradient force plus buoyancy; ``p'`` excludes hydrostatics so buoyancy is
    counted exactly once; with ``pressure_gradient_force=False``, the seed-comparison
    variant, buoyancy ``-rho_f V_i g`` alone). Until the next exchange these are frozen and the DEM kernel
-   re-evaluates the drag (the registered law ``drag``, Di Felice by default) every step
-   from the grain's current velocity (``drag_update = "step"``), or holds each grain's
-   coefficient beta of the exchange's first step and applies beta (u - v) with the current
-   velocity (``"exchange"``).
+   holds each grain's drag coefficient beta of the exchange's first step (the registered law
+   ``drag``, Di Felice by default) and applies beta (u - v) with the grain's current
+   velocity (``drag_update = "exchange"``, the default), or re-evaluates the law every step
+   (``"step"``).
 
 Force balance: with the same weights, ``sum_c V_c beta_c (u_c - vbar_c) = sum_g beta_g
 (u_g - v_g)``, so the reaction the fluid receives equals the drag the grains receive for the
@@ -51,7 +51,7 @@ import numpy as np
 from numba import prange
 
 from erodem._jit import specialise
-from erodem.coupling.drag import drag_law
+from erodem.coupling.drag import DEFAULT_DRAG_UPDATE, DRAG_UPDATES, drag_law
 from erodem.coupling.mapping import (
     METHODS,
     POROSITY_FLOOR,
@@ -79,10 +79,6 @@ if TYPE_CHECKING:
 #: ``"none"`` no storage term (the fluid sees the current porosity, grains displace no water).
 POROSITY_RATES = ("implicit", "exchange", "none")
 
-#: How often the DEM evaluates the drag law (``coupling.drag_update``): ``"step"`` every
-#: step; ``"exchange"`` at the exchange's first step, each grain's coefficient then held
-#: with its current velocity until the next exchange
-DRAG_UPDATES = ("step", "exchange")
 
 #: Default time constant [s] of the low-pass filter on the porosity the fluid sees. It must
 #: be longer than the events the coarse grid cannot resolve - a coarse grain's collision
@@ -321,12 +317,13 @@ class CoupledModel:
     drag : str
         A registered drag law (:data:`erodem.coupling.drag.DRAG_LAWS`; ``"none"``, the null
         law: pressure-gradient force and buoyancy only).
-    drag_update : {"step", "exchange"}
-        ``"step"`` (default): the DEM kernel evaluates the drag law every step from the
-        grain's current velocity. ``"exchange"``: at the first step after an exchange, then
-        each grain's coefficient beta = |f_d| / |u - v| is held until the next one and the
-        drag is beta (u - v) with the current velocity (the coupling interval of CFDEM;
-        the law's transcendentals once an exchange; docs/fluid.md section 11).
+    drag_update : {"exchange", "step"}
+        ``"exchange"`` (default, :data:`DEFAULT_DRAG_UPDATE`): the DEM kernel evaluates the
+        drag law at the first step after an exchange, then each grain's coefficient
+        beta = |f_d| / |u - v| is held until the next one and the drag is beta (u - v) with
+        the current velocity (the coupling interval of CFDEM; the law's transcendentals
+        once an exchange). ``"step"``: the law every step from the grain's current velocity
+        (erodem before 2026-12-23, bit for bit); docs/fluid.md section 11.
     porosity_rate : {"implicit", "exchange", "none"}
         How the grains' motion enters the fluid's storage term dn/dt (:data:`POROSITY_RATES`).
     porosity_filter_time : float, optional
@@ -359,7 +356,7 @@ class CoupledModel:
         method: str = "exact",
         porosity_floor: float = POROSITY_FLOOR,
         drag: str = "di_felice",
-        drag_update: str = "step",
+        drag_update: str = DEFAULT_DRAG_UPDATE,
         porosity_rate: str = "implicit",
         porosity_filter_time: float | None = None,
         erosion_height: float | None = None,

@@ -42,6 +42,15 @@ CHI_0 = 3.7
 CHI_1 = 0.65
 CHI_LOGRE = 1.5
 
+#: How often the DEM evaluates the drag law (``coupling.drag_update``; docs/fluid.md section
+#: 11): ``"exchange"`` at the exchange's first step, each grain's coefficient then held with
+#: its current velocity until the next exchange; ``"step"`` every step
+DRAG_UPDATES = ("exchange", "step")
+#: the default since 2026-12-23: within the replicate scatter of the every-step law on the
+#: quick default's bulk series, x1.15 on its run and x1.7 on the prototype's exchange loop
+#: (benchmarks/RESULTS.md, "The drag coefficient held over the exchange")
+DEFAULT_DRAG_UPDATE = "exchange"
+
 #: drag laws by name (:func:`register_drag_law`, at the end of this module); the closed set
 #: of ``coupling.drag``
 DRAG_LAWS: dict[str, DragLaw] = {}
