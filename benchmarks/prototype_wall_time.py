@@ -14,7 +14,7 @@ The series rows are inside the windows (their interval is the scenario's). The l
 
 With ``--lammps-rate R`` (LAMMPS's 40k case on 2 ranks measured the same hour, particle-steps
 per second: ``bash ../shared/peers/run.sh 40k 1 2``) it also prints the time read on the
-reference machine, T x R / :data:`REFERENCE_LAMMPS_RATE` (issue 24: these VMs drift 2-3x by day).
+reference machine, T x R / 1.4e7 (benchmarks/reference.py; issue 24: these VMs drift 2-3x by day).
 ``--drag-update exchange`` runs the windows with the drag coefficient held over each exchange
 (``coupling.drag_update``; default: the scenario's).
 
@@ -35,6 +35,9 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from reference import normalised_line  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_SCENARIO = HERE.parent / "examples" / "prototype-ramp.toml"
@@ -77,11 +80,6 @@ def _ramp(sc) -> list[tuple[float, float]]:
 
     i_of = GradientSchedule.from_config(g)
     return [(i_of(0.5 * (t0 + t1)), t1 - t0) for t0, t1 in zip(times[:-1], times[1:])]
-
-
-#: LAMMPS's 40k case on 2 ranks on the reference machine (the quiet session of 2026-12-15),
-#: particle-steps per second: a wall time T measured beside a LAMMPS rate R reads T R / this
-REFERENCE_LAMMPS_RATE = 1.4e7
 
 
 def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Path,
@@ -184,9 +182,7 @@ def main(argv=None) -> int:
           f"{total / 60:.1f} min on {args.threads} threads"
           + (f", drag_update = {args.drag_update!r}" if args.drag_update else ""))
     if args.lammps_rate:
-        factor = args.lammps_rate / REFERENCE_LAMMPS_RATE
-        print(f"normalised to the reference machine (LAMMPS 40k 2 ranks {args.lammps_rate:.3g} now / "
-              f"{REFERENCE_LAMMPS_RATE:.2g}): {total / 60 * factor:.1f} min")
+        print(normalised_line(total, args.lammps_rate, "projected wall time"))
     return 0
 
 

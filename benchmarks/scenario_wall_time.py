@@ -1,6 +1,9 @@
 """Wall time of a whole scenario run, and where it goes.
 
-usage: python benchmarks/scenario_wall_time.py [SCENARIO] [-o RUN_DIR] [--duration S]
+usage: python benchmarks/scenario_wall_time.py [SCENARIO] [-o RUN_DIR] [--duration S] [--lammps-rate R]
+
+With ``--lammps-rate R`` (LAMMPS 40k on 2 ranks measured the same hour) it also prints the run's
+wall time read on the reference machine (benchmarks/reference.py).
 
 Prints the packing time (when the specimen is generated), the run's wall time,
 DEM particle-steps per second and the share of the run spent outside the DEM
@@ -16,6 +19,9 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from reference import normalised_line  # noqa: E402
+
 
 def main(argv=None) -> int:
     from erodem.config.scenario import load_scenario, parse_scenario_text
@@ -25,6 +31,8 @@ def main(argv=None) -> int:
     ap.add_argument("scenario", nargs="?", help="scenario TOML (default: the embedded quick one)")
     ap.add_argument("-o", "--output", default="bench-run")
     ap.add_argument("--duration", type=float, help="override loading.duration [s]")
+    ap.add_argument("--lammps-rate", type=float, default=None,
+                    help="LAMMPS 40k on 2 ranks measured the same hour [particle-steps/s]: normalise")
     args = ap.parse_args(argv)
     text = open(args.scenario).read() if args.scenario else DEFAULT_SCENARIO
     sc = load_scenario(args.scenario) if args.scenario else parse_scenario_text(DEFAULT_SCENARIO)
@@ -51,6 +59,8 @@ def main(argv=None) -> int:
     print(f"particle-steps/s over the run: {n * steps / wall:.3e}; outside the DEM kernels: "
           f"{100 * (wall - tm.dem) / wall:.1f} % of the wall time")
     print(f"final mass loss {summary['final_mass_loss_percent']:.3g} %, eroded {summary['grains_eroded']}")
+    if args.lammps_rate:
+        print(normalised_line(wall, args.lammps_rate, "run wall time"))
     return 0
 
 
