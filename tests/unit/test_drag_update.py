@@ -121,3 +121,25 @@ def test_held_coefficient_is_the_coupled_default():
     state = ParticleState.from_arrays([[0.0, 0.0, 0.02]], 0.3e-3, RHO_S)
     model = CoupledModel(DEMEngine(state, WallSet(), dt=1e-6), grid)
     assert model.drag_update == "exchange" and model.engine.hold_drag
+
+
+def test_scenario_keys_reach_the_run(tmp_path):
+    """coupling.drag_update and dem.fast_math from a scenario to the built model's engine."""
+    from pathlib import Path
+
+    from erodem.config.scenario import load_scenario
+    from erodem.simulation.build import build_model
+    from erodem.specimen.io import load_specimen
+
+    fixture = Path(__file__).resolve().parents[1] / "data" / "seed-like-bed.h5"
+    text = (fixture.with_suffix(".toml")).read_text()
+    for update, fast in (("step", False), ("exchange", True)):
+        doc = load_scenario(fixture.with_suffix(".toml"), purpose="pack").to_toml_dict()
+        doc["coupling"] = {**doc.get("coupling", {}), "drag_update": update}
+        doc["dem"] = {**doc["dem"], "fast_math": fast}
+        doc["sample"] = {"file": str(fixture)}
+        doc["loading"] = {"gradient": {"kind": "constant", "value": 0.1}, "duration": 1e-3}
+        model, _ = build_model(load_scenario(doc), load_specimen(fixture))
+        assert model.drag_update == update and model.engine.hold_drag == (update == "exchange")
+        assert model.engine.fast_math is fast
+    assert "drag_update" not in text  # the fixture's scenario leaves both to their defaults

@@ -434,6 +434,8 @@ class Dem(_Section):
     shear_damping: UnitDamping = Field(0.0, description="beta_s [-]")
     fixed: Flag = Field(False, description="grains do not move (fixed-bed permeability runs)")
     force_timestep: Flag = Field(False, description="run even above the critical time step")
+    fast_math: Flag = Field(False, description="the step's passes compiled with fast-math flags that keep "
+                                               "the NaN checks: faster, other round-off (docs/performance.md)")
     threads: Count | None = Field(None, description="Numba threads (default: all)")
 
 

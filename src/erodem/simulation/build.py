@@ -183,7 +183,8 @@ def build_model(scenario: Scenario, specimen):
         state.fixed[:] = 1
     contact = CONTACT_MODELS[sc.dem.contact_model].from_scenario(sc.dem)
     engine = DEMEngine(state, walls, contact, dt=sc.reference_timestep, local_damping=sc.dem.local_damping,
-                       threads=sc.dem.threads, force_timestep=sc.dem.force_timestep)
+                       threads=sc.dem.threads, force_timestep=sc.dem.force_timestep,
+                       fast_math=sc.dem.fast_math)
     if getattr(specimen, "contacts", None) is not None:
         specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
     erosion_height = None
