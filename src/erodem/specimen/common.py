@@ -14,6 +14,7 @@ The preparations themselves live in modules named after them:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import os
 from dataclasses import asdict, dataclass, field
@@ -42,6 +43,8 @@ from erodem.specimen.settling import (
 from erodem.specimen.spec import DemSettings, SampleSpec
 from erodem.state import ParticleState
 from erodem.units import GRAVITY_M_S2, WATER_DENSITY_KG_M3
+
+log = logging.getLogger(__name__)
 
 # ------------------------------------------------------------------ estimates
 #: bytes per grain of ParticleState (12 arrays: 6 x 3 float64, 3 float64, int32, uint8, int64)
@@ -75,6 +78,15 @@ TYPICAL_CONFINED_STEPS = 40_000
 TYPICAL_LAYERED_STEPS = 750_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
+#: a grain that waits for its own growth (a layer's fines while its skeleton grows) and is
+#: squeezed between growing grains past this overlap over its radius is shrunk (below): the
+#: engine stops a run at an overlap of 0.5 r (``erodem.engine.RUNAWAY_OVERLAP_RATIO``), and a
+#: fine caught between two coarse grains growing in a periodic layer has nowhere to go (the
+#: experiment's element: a 0.55 mm fine crushed at step 94,100 of its first layer)
+SQUEEZED_OVERLAP_RATIO = 0.2
+#: the squeezed waiting grain's radius is multiplied by this; it grows back to its size in
+#: its own growth phase
+SQUEEZED_SHRINK = 0.5
 #: with the servo, the lid is lifted this many largest-grain diameters above the
 #: sample while it settles (a free top surface)
 LID_CLEARANCE_DIAMETERS = 1.0
@@ -513,6 +525,8 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
     state = engine.state
     current = float(np.min(state.radius[growing] / r_final[growing])) if growing.any() else 1.0
     eps = growth_step(r_final, growing, pk.growth_overlap_ratio)
+    # grains below their size that do not grow now: they grow in a later phase
+    waiting = ~growing & (state.radius < r_final)
     start = runner.begin()
     first = float("nan")
     resumed = runner.journal.resume_loop()
@@ -524,12 +538,14 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
         radius = state.radius.copy()
         radius[growing] = r_final[growing] * current
         engine.set_radii(radius)
+        _shrink_squeezed(engine, waiting, pk)
         growth = float(np.sum(state.radius**3)) / before  # solid volume ratio
         done = 0
         while done < pk.stage_steps:
             k = min(STAGE_CHECK_STEPS, pk.stage_steps - done)
             runner.run(k)
             done += k
+            _shrink_squeezed(engine, waiting, pk)
             if measure.max_overlap_ratio(engine) <= pk.max_overlap_ratio:
                 break
         else:
@@ -541,6 +557,36 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
         runner.journal.maybe_save("growth", lambda: {"start": runner.saved_start(start),
                                                      "current": current, "first": first})
     runner.end("growth", start, first, engine.unbalanced_force_ratio(), "criterion")
+
+
+def _shrink_squeezed(engine: DEMEngine, waiting: np.ndarray, pk) -> int:
+    """Shrink by ``SQUEEZED_SHRINK`` the ``waiting`` grains that overlap a neighbour by more
+    than ``SQUEEZED_OVERLAP_RATIO`` x their radius (the overlaps of the listed pairs at the
+    grains' positions now), and lower the step to ``timestep_safety`` x the critical step
+    where the smaller grains need it (until the next :meth:`StageRunner.choose_timestep`,
+    after they have grown back); returns how many. Nothing is read or changed without
+    waiting grains (the settled and confined preparations have none)."""
+    if not waiting.any() or engine.neighbors.n_pairs == 0:
+        return 0
+    s, nb = engine.state, engine.neighbors
+    i, j = nb.first.astype(np.int64), nb.col.astype(np.int64)
+    near = waiting[i] | waiting[j]
+    i, j = i[near], j[near]
+    d = s.x[j] - s.x[i]
+    if engine.cell is not None:
+        d = engine.cell.separation(d)
+    overlap = s.radius[i] + s.radius[j] - np.sqrt(np.einsum("ij,ij->i", d, d))
+    squeezed = np.unique(np.concatenate([
+        i[waiting[i] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[i])],
+        j[waiting[j] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[j])]]))
+    if squeezed.size:
+        radius = s.radius.copy()
+        radius[squeezed] *= SQUEEZED_SHRINK
+        engine.set_radii(radius)
+        engine.dt = min(engine.dt, pk.timestep_safety * engine.critical_timestep().critical)
+        log.info("growth: %d waiting grain(s) squeezed past %.2g r, shrunk by %.2g", squeezed.size,
+                 SQUEEZED_OVERLAP_RATIO, SQUEEZED_SHRINK)
+    return int(squeezed.size)
 
 
 def _place_for_deposition(radius, R, H, rng, cell=None):
