@@ -59,13 +59,24 @@ def main(argv=None) -> int:
     import numba
     import numpy as np
 
-    from erodem.specimen import DemSettings, Fraction, Grading, LayeredParameters, PackingParameters, SampleSpec
+    from erodem.specimen import (
+        DemSettings,
+        Fraction,
+        Grading,
+        LayeredParameters,
+        PackingParameters,
+        SampleSpec,
+    )
     from erodem.specimen.common import make_engine, submerged_gravity_factor
-    from erodem.units import GRAVITY_M_S2
-    from erodem.specimen.measure import contact_free_share, equilibrium_ratio, fines_share_profile, sample_height
+    from erodem.specimen.measure import (
+        contact_free_share,
+        equilibrium_ratio,
+        fines_share_profile,
+        sample_height,
+    )
     from erodem.specimen.pack import generate
-
     from erodem.specimen.settling import StageRunner
+    from erodem.units import GRAVITY_M_S2
 
     numba.set_num_threads(args.threads)
     # the settling under the submerged weight cut short (the pistons keep their budget):

@@ -8,7 +8,14 @@ import hashlib
 import numpy as np
 import pytest
 
-from erodem.specimen import DemSettings, Fraction, Grading, LayeredParameters, PackingParameters, SampleSpec
+from erodem.specimen import (
+    DemSettings,
+    Fraction,
+    Grading,
+    LayeredParameters,
+    PackingParameters,
+    SampleSpec,
+)
 from erodem.specimen.pack import generate
 from erodem.specimen.resume import Journal, PackingCheckpoint, PackingResumeError
 

@@ -5,7 +5,12 @@ import tomllib
 
 import pytest
 
-from erodem.config.scenario import PURPOSES, ScenarioError, load_scenario, parse_scenario_text
+from erodem.config.scenario import (
+    PURPOSES,
+    ScenarioError,
+    load_scenario,
+    parse_scenario_text,
+)
 from erodem.schedules import GradientSchedule
 
 GOOD = '''

@@ -81,9 +81,12 @@ def obtain_specimen(scenario: Scenario, run_dir: Path, base_dir: Path, given=Non
         specimen = load_specimen(path)
     else:
         from erodem.engine import BlowUpError, TimestepError
-
         from erodem.simulation.errors import RunInterrupted
-        from erodem.specimen.resume import PackingCheckpoint, PackingInterrupted, PackingResumeError
+        from erodem.specimen.resume import (
+            PackingCheckpoint,
+            PackingInterrupted,
+            PackingResumeError,
+        )
 
         request = specimen_request(scenario, base_dir)
         checkpoint = PackingCheckpoint(run_dir / PACKING_CHECKPOINT_FILE)

@@ -27,13 +27,13 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine
 from erodem.specimen import measure
 from erodem.specimen.grading import SpecimenError
-from erodem.specimen.resume import journaled
 from erodem.specimen.placement import (
     fines_pass_skeleton,
     place,
     place_among,
     size_groups,
 )
+from erodem.specimen.resume import journaled
 from erodem.specimen.settling import (
     PLATEAU_GAIN,
     PLATEAU_GRAVITY_TIMES,
