@@ -41,7 +41,6 @@ def _model(sc, specimen_file: str, threads: int, gradient: float | None, lever: 
         model.engine.fast_math = True
     elif lever == "drag_update":
         model.drag_update = "exchange"
-        model.engine.hold_drag = True
     return model
 
 

@@ -14,6 +14,7 @@ from erodem.domain.walls import WallSet
 from erodem.engine import DEMEngine
 from erodem.fluid.grid import FluidGrid
 from erodem.state import ParticleState
+from tests.verification.test_coupling import settling_model
 
 RHO_S, RHO_F, MU_F = 2650.0, 1000.0, 1e-3
 #: round-off bound of the held drag against numpy's beta (u - v) [-]
@@ -78,11 +79,8 @@ def test_step_mode_evaluates_the_law_every_step():
 
 
 def _settling_model(drag_update, d=0.75e-3, cell=0.01):
-    """A quartz grain released from rest in a water column (as the terminal-velocity test)."""
-    grid = FluidGrid(radius=0.5 * cell, sample_height=0.04, cell_size=cell, headroom=0.0, n_lateral=1)
-    state = ParticleState.from_arrays([[0.0, 0.0, grid.z_outlet - 0.5 * cell - 1e-4]], 0.5 * d, RHO_S)
-    engine = DEMEngine(state, WallSet(), LinearContactModel(effective_modulus=1e6), dt=2e-6, skin=0.5 * cell)
-    return CoupledModel(engine, grid, interval=10, gradient=0.0, method="polyhedron", drag_update=drag_update)
+    """A quartz grain released from rest in a water column (the terminal-velocity test's)."""
+    return settling_model(d, cell, 2e-6, 10, drag_update)
 
 
 def test_held_coefficient_follows_the_every_step_law_while_the_grain_accelerates():

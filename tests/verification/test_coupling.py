@@ -166,7 +166,7 @@ def test_fixed_bed_transient_flux_equals_1d_balance_root(gradient, fluid_dt, exc
 
 
 # ----------------------------------------------------------------------------- settling
-def _settling(d, cell, dem_dt, interval, duration, drag_update="step"):
+def settling_model(d, cell, dem_dt, interval, drag_update="step"):
     """One quartz grain released from rest near the top of a water column of one cell width.
 
     The grid is a single column of cubic cells of edge ``cell`` (``n_lateral = 1``) round a
@@ -182,6 +182,12 @@ def _settling(d, cell, dem_dt, interval, duration, drag_update="step"):
                        skin=0.5 * cell)  # fmt: skip
     model = CoupledModel(engine, grid, interval=interval, gradient=0.0, method="polyhedron",
                          drag_update=drag_update)
+    return model
+
+
+def _settling(d, cell, dem_dt, interval, duration, drag_update="step"):
+    """:func:`settling_model` advanced by ``duration`` [s]."""
+    model = settling_model(d, cell, dem_dt, interval, drag_update)
     model.advance(duration)
     return model
 

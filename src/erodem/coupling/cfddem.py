@@ -367,8 +367,6 @@ class CoupledModel:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         drag_law(drag)  # a registered law, or ValueError naming them
-        if drag_update not in DRAG_UPDATES:
-            raise ValueError(f"drag_update must be one of {DRAG_UPDATES}, got {drag_update!r}")
         if int(interval) < 1:
             raise ValueError(f"interval = {interval!r}; must be >= 1 DEM step")
         if solver is not None and solver.grid is not grid:
@@ -388,8 +386,7 @@ class CoupledModel:
         self.method = method
         self.porosity_floor = float(porosity_floor)
         self.drag = drag
-        self.drag_update = drag_update
-        engine.hold_drag = drag_update == "exchange"
+        self.drag_update = drag_update  # checked; held by the engine (the property below)
         self.porosity_rate = porosity_rate
         self.porosity_filter_time = (
             DEFAULT_POROSITY_FILTER_TIME_S if porosity_filter_time is None else float(porosity_filter_time)
@@ -518,6 +515,18 @@ class CoupledModel:
         self.eroded.append(gone.ids, gone.fraction, gone.mass, gone.radius, self.engine.time)
         self._weights = None
         return int(gone.n)
+
+    @property
+    def drag_update(self) -> str:
+        """``"exchange"`` when the engine holds each grain's drag coefficient over an
+        exchange, else ``"step"`` (:data:`~erodem.coupling.drag.DRAG_UPDATES`)."""
+        return "exchange" if self.engine.hold_drag else "step"
+
+    @drag_update.setter
+    def drag_update(self, value: str) -> None:
+        if value not in DRAG_UPDATES:
+            raise ValueError(f"drag_update must be one of {DRAG_UPDATES}, got {value!r}")
+        self.engine.hold_drag = value == "exchange"
 
     def exchange(self) -> ExchangeDiagnostics:
         """One exchange at the current time (module docstring, steps 1-4).
