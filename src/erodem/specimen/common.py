@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
 from erodem.contact.linear import LinearContactModel
 from erodem.domain.walls import WallSet
@@ -87,6 +88,16 @@ SQUEEZED_OVERLAP_RATIO = 0.2
 #: the squeezed waiting grain's radius is multiplied by this; it grows back to its size in
 #: its own growth phase
 SQUEEZED_SHRINK = 0.5
+#: a waiting grain is shrunk only while its radius stays at or above this share of its final
+#: one, so once from the placement's 0.8 (``DEFAULT_INITIAL_RADIUS_SCALE``): halving it
+#: again and again let the experiment element crush a fine at 3.4 um after six halvings (step
+#: 591,151, 2026-12-23), and every halving lowers the packing's step with the fine's mass
+SQUEEZED_FLOOR = 0.4
+#: a waiting grain still squeezed at the floor is moved to a free spot in the band of the
+#: waiting grains' centres: candidates drawn per batch, batches tried before the move is
+#: given up (the grain then stays, shrunk, and the engine's runaway check stands)
+RELOCATION_BATCH = 256
+RELOCATION_BATCHES = 64
 #: with the servo, the lid is lifted this many largest-grain diameters above the
 #: sample while it settles (a free top surface)
 LID_CLEARANCE_DIAMETERS = 1.0
@@ -538,14 +549,14 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
         radius = state.radius.copy()
         radius[growing] = r_final[growing] * current
         engine.set_radii(radius)
-        _shrink_squeezed(engine, waiting, pk)
+        _relieve_squeezed(engine, waiting, r_final, pk)
         growth = float(np.sum(state.radius**3)) / before  # solid volume ratio
         done = 0
         while done < pk.stage_steps:
             k = min(STAGE_CHECK_STEPS, pk.stage_steps - done)
             runner.run(k)
             done += k
-            _shrink_squeezed(engine, waiting, pk)
+            _relieve_squeezed(engine, waiting, r_final, pk)
             if measure.max_overlap_ratio(engine) <= pk.max_overlap_ratio:
                 break
         else:
@@ -559,15 +570,19 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
     runner.end("growth", start, first, engine.unbalanced_force_ratio(), "criterion")
 
 
-def _shrink_squeezed(engine: DEMEngine, waiting: np.ndarray, pk) -> int:
-    """Shrink by ``SQUEEZED_SHRINK`` the ``waiting`` grains that overlap a neighbour by more
-    than ``SQUEEZED_OVERLAP_RATIO`` x their radius (the overlaps of the listed pairs at the
-    grains' positions now), and lower the step to ``timestep_safety`` x the critical step
-    where the smaller grains need it (until the next :meth:`StageRunner.choose_timestep`,
-    after they have grown back); returns how many. Nothing is read or changed without
-    waiting grains (the settled and confined preparations have none)."""
+def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarray, pk) -> tuple[int, int]:
+    """Relieve the ``waiting`` grains that overlap a neighbour by more than
+    ``SQUEEZED_OVERLAP_RATIO`` x their radius (the overlaps of the listed pairs at the grains'
+    positions now): each is shrunk by ``SQUEEZED_SHRINK`` while that keeps it at or above
+    ``SQUEEZED_FLOOR`` x its final radius ``r_final`` [m], and moved to a free spot
+    (:func:`_free_spot`) once it is there. The step is lowered to ``timestep_safety`` x the
+    critical one where the smaller grains need it (until the next
+    :meth:`StageRunner.choose_timestep`, after they have grown back). Returns (shrunk, moved).
+    Nothing is read or changed without waiting grains (the settled and confined preparations
+    have none). The move depends only on the state and the step count, so a packing resumed
+    from its journal repeats it."""
     if not waiting.any() or engine.neighbors.n_pairs == 0:
-        return 0
+        return 0, 0
     s, nb = engine.state, engine.neighbors
     i, j = nb.first.astype(np.int64), nb.col.astype(np.int64)
     near = waiting[i] | waiting[j]
@@ -579,14 +594,82 @@ def _shrink_squeezed(engine: DEMEngine, waiting: np.ndarray, pk) -> int:
     squeezed = np.unique(np.concatenate([
         i[waiting[i] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[i])],
         j[waiting[j] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[j])]]))
-    if squeezed.size:
-        radius = s.radius.copy()
-        radius[squeezed] *= SQUEEZED_SHRINK
-        engine.set_radii(radius)
+    if not squeezed.size:
+        return 0, 0
+    shrink = s.radius[squeezed] * SQUEEZED_SHRINK >= SQUEEZED_FLOOR * r_final[squeezed] * (1.0 - 1e-12)
+    shrunk, stuck = squeezed[shrink], squeezed[~shrink]
+    radius = s.radius.copy()
+    radius[shrunk] *= SQUEEZED_SHRINK
+    band = s.x[waiting, 2]
+    moved = 0
+    for k in stuck:
+        spot = _free_spot(engine, int(k), float(band.min()), float(band.max()))
+        if spot is None:
+            log.warning("growth: waiting grain %d squeezed at %.2g of its radius and no free spot found "
+                        "for it", int(s.ids[k]), float(s.radius[k] / r_final[k]))
+            continue
+        s.x_ref[k] += spot - s.x[k]
+        s.x[k] = spot
+        s.v[k] = 0.0
+        s.omega[k] = 0.0
+        engine.grains.plane_shear[:, k] = 0.0
+        engine.grains.cyl_shear[:, k] = 0.0
+        moved += 1
+    engine.set_radii(radius)  # the list rebuilt: the moved grains' new neighbours found
+    if shrunk.size:
         engine.dt = min(engine.dt, pk.timestep_safety * engine.critical_timestep().critical)
-        log.info("growth: %d waiting grain(s) squeezed past %.2g r, shrunk by %.2g", squeezed.size,
-                 SQUEEZED_OVERLAP_RATIO, SQUEEZED_SHRINK)
-    return int(squeezed.size)
+    log.info("growth: %d waiting grain(s) squeezed past %.2g r: %d shrunk by %.2g, %d moved", squeezed.size,
+             SQUEEZED_OVERLAP_RATIO, shrunk.size, SQUEEZED_SHRINK, moved)
+    return int(shrunk.size), moved
+
+
+def _free_spot(engine: DEMEngine, k: int, z_lo: float, z_hi: float) -> np.ndarray | None:
+    """A position [m] for grain ``k`` at its radius with no overlap of another grain or an
+    active wall, its height in [``z_lo``, ``z_hi``] and across the cell (or the grains' lateral
+    extent in a container), drawn from a generator seeded by the step count and ``k``; the
+    first free one of ``RELOCATION_BATCHES`` x ``RELOCATION_BATCH`` candidates, or None."""
+    s = engine.state
+    r = float(s.radius[k])
+    others = np.ones(s.n, dtype=bool)
+    others[k] = False
+    x, rad = s.x[others], s.radius[others]
+    reach = r + float(rad.max())
+    periodic = engine.cell is not None
+    if periodic:
+        lo, hi = engine.cell.lo[:2], engine.cell.hi[:2]
+    else:
+        lo, hi = x[:, :2].min(axis=0), x[:, :2].max(axis=0)
+    rng = np.random.default_rng([int(engine.steps), k])
+    if periodic:  # positions in [0, L) laterally; z unbounded (a period far above the band)
+        span = float(max(x[:, 2].max(), z_hi) - min(x[:, 2].min(), z_lo)) + 4.0 * reach
+        z0 = min(float(x[:, 2].min()), z_lo) - reach
+        box = np.array([engine.cell.width, engine.cell.depth, span])
+        shift = np.array([lo[0], lo[1], z0])
+        tree = cKDTree(np.mod(x - shift, box), boxsize=box)
+    else:
+        tree = cKDTree(x)
+    planes = [p for p in engine.walls.planes if p.active]
+    cylinders = [c for c in engine.walls.cylinders if c.active]
+    for _ in range(RELOCATION_BATCHES):
+        p = np.column_stack([rng.uniform(lo[0], hi[0], RELOCATION_BATCH),
+                             rng.uniform(lo[1], hi[1], RELOCATION_BATCH),
+                             rng.uniform(z_lo, z_hi, RELOCATION_BATCH)])
+        ok = np.ones(RELOCATION_BATCH, dtype=bool)
+        for w in planes:
+            ok &= (p - np.asarray(w.point)) @ np.asarray(w.normal) >= r
+        for c in cylinders:
+            ok &= np.hypot(p[:, 0] - c.center[0], p[:, 1] - c.center[1]) <= c.radius - r
+        q = np.mod(p - shift, box) if periodic else p
+        for m in np.flatnonzero(ok):
+            near = tree.query_ball_point(q[m], reach)
+            if not near:
+                return p[m]
+            dq = x[near] - p[m]
+            if periodic:
+                dq = engine.cell.separation(dq)
+            if np.all(np.sqrt(np.einsum("ij,ij->i", dq, dq)) >= r + rad[near]):
+                return p[m]
+    return None
 
 
 def _place_for_deposition(radius, R, H, rng, cell=None):
