@@ -72,6 +72,13 @@ SCALING_SPECIMEN = "test-model-confined"
 #: part (b), the experiment: its specimen (grading as ranges, n 0.23, layered) in a periodic
 #: element 30 x 30 x 60 mm under the physical ramp i = 0.1, 0.2, ..., the example as it is
 EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
+#: the experiment's failure (the seed's laboratory column: a sudden sand boil, the piezometers
+#: dropping, the outflow leaving Darcy's line) and the seed model's critical gradient, which
+#: it read at 10x the physical gradients (SEED_GRADIENT_FACTOR)
+EXPERIMENT_FAILURE_GRADIENT = 0.38
+SEED_MODEL_GRADIENT = 4.0
+SEED_GRADIENT_FACTOR = 10.0
+FIGURES = ROOT / "docs" / "figures" / "soil-element"
 #: what a study keeps between sessions (``--save-state``, committed; runs/ is not): per
 #: packing and run folder, the files that resume it
 STATE = SCENARIOS / "state"
@@ -246,7 +253,7 @@ def write_extracts() -> list[Path]:
 
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
-    for name in list(PERIODIC) + list(SCALING):
+    for name in list(PERIODIC) + list(SCALING) + list(EXPERIMENT):
         summary = RUNS / name / "summary.json"
         if not summary.exists() or json.loads(summary.read_text()).get("status") != "completed":
             continue
@@ -291,11 +298,102 @@ def write_report(reading: str = "") -> Path:
         if (RUNS / name / "timeseries.csv").exists():
             parts.append(seed_study.variant_section(name, RUNS / name))
     parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
-    if (RUNS / "experiment" / "timeseries.csv").exists():
-        parts += [_conclusion_row("experiment", RUNS / "experiment" / "timeseries.csv", "periodic 30 mm"), ""]
+    parts += experiment_section()
+    figure = write_outlet_figure()
+    if figure is not None:
+        parts += ["The outlet velocity at the end of each step against its gradient (the seed's Fig. 13), "
+                  "with each run's Darcy line (fitted to its first two steps, as the classifier does):", "",
+                  f"![outlet velocity against gradient]({figure.relative_to(DOC.parent).as_posix()})", ""]
     parts += scaling_section()
     DOC.write_text("\n".join(parts))
     return DOC
+
+
+def _series(name: str) -> Path | None:
+    """A variant's series: its run's, else its extract in tests/data, else None."""
+    for path in (RUNS / name / "timeseries.csv", EXTRACTS / f"{name}.csv"):
+        if path.exists():
+            return path
+    return None
+
+
+def experiment_section() -> list[str]:
+    """Part (b)'s row: erodem's predicted gradients with their brackets, beside the experiment's
+    0.38, the seed model's 4.0 / 10 and the element's own Terzaghi and Skempton-Brogan gradients;
+    then the step table (outlet velocity against gradient, the seed's Fig. 13 as numbers)."""
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+    from erodem.report.critical import conclude
+
+    series = _series("experiment")
+    if series is None:
+        return ["The experiment's element has not run yet.", ""]
+    s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
+    c = conclude(s)
+    gradients = ""
+    specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
+    if specimen.exists():
+        from erodem.specimen.io import load_specimen
+        from erodem.specimen.stress import stress_partition
+
+        part = stress_partition(load_specimen(specimen)).to_dict()
+        gradients = f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} (alpha {part['alpha']:.3f})"
+    else:
+        gradients = "(specimen not here) | "
+    out = ["| | initiation | skeleton deformation (failure) | experiment | seed model / 10 | "
+           "Terzaghi at the element's n | Skempton-Brogan |",
+           "|---|---|---|---|---|---|---|",
+           f"| erodem, periodic 30 x 30 x 60 mm, simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "
+           f"{c.skeleton_deformation.describe()} | {EXPERIMENT_FAILURE_GRADIENT:g} | "
+           f"{SEED_MODEL_GRADIENT / SEED_GRADIENT_FACTOR:g} | {gradients} |", "",
+           "| i | stage | fines lost in the step [%] | outlet velocity [m/s] | Darcy line [m/s] | "
+           "mean porosity change |", "|---|---|---|---|---|---|"]
+    for st in c.steps:
+        out.append(f"| {st.gradient:g} | {st.stage} | {st.fine_loss_percent:.3g} | {st.outlet_velocity:.3g} | "
+                   f"{st.darcy_velocity:.3g} | {st.porosity_change:+.4f} |")
+    return out + [""]
+
+
+def write_outlet_figure() -> Path | None:
+    """Outlet velocity at each step's end against the step's gradient for every variant with a
+    series (the seed's Fig. 13), the experiment's failure gradient marked;
+    docs/figures/soil-element/outlet_velocity_vs_gradient.png, or None without a series."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+    from erodem.report.critical import conclude
+
+    found = [(n, _series(n)) for n in list(PERIODIC) + list(EXPERIMENT)]
+    found = [(n, p) for n, p in found if p is not None]
+    if not found:
+        return None
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, len(found), figsize=(4.2 * len(found), 3.8), squeeze=False)
+    for ax, (name, path) in zip(axes[0], found):
+        c = conclude({k: np.asarray(v, float) for k, v in read_series(path).items()})
+        g = np.array([st.gradient for st in c.steps])
+        v = np.array([st.outlet_velocity for st in c.steps])
+        ax.plot(g, v, "o-", label="outlet velocity, end of step")
+        ax.plot(g, [st.darcy_velocity for st in c.steps], "k--", lw=0.8, label="Darcy line (first 2 steps)")
+        if name in EXPERIMENT:
+            ax.axvline(EXPERIMENT_FAILURE_GRADIENT, color="r", lw=0.8, label="experiment's failure, 0.38")
+        if c.skeleton_deformation.gradient is not None:
+            ax.axvline(c.skeleton_deformation.gradient, color="0.5", ls=":", label="skeleton deformation")
+        ax.set_yscale("log")
+        ax.set_title(name)
+        ax.set_xlabel("hydraulic gradient i [-]")
+        ax.set_ylabel("outlet velocity [m/s]")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = FIGURES / "outlet_velocity_vs_gradient.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def scaling_section() -> list[str]:
