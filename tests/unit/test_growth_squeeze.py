@@ -55,8 +55,9 @@ def test_a_squeezed_waiting_grain_is_shrunk_once_then_moved_and_grows_back():
     assert r[2] >= common.SQUEEZED_FLOOR * R_FINE
     # moved off the line between the coarse grains (the gap there is 0.2 mm, narrower than
     # even the shrunk fine), within the band of the waiting grains' centres (here one: z = 4 mm)
+    # widened by its diameter
     assert np.linalg.norm(engine.state.x[2, :2] - [0.25 * PERIOD, 0.0]) > R_COARSE
-    assert engine.state.x[2, 2] == pytest.approx(4e-3, abs=1e-9)
+    assert abs(engine.state.x[2, 2] - 4e-3) <= 2.0 * r[2]
     assert np.all(_overlaps_of(engine, 2) <= common.SQUEEZED_OVERLAP_RATIO * r[2])
     # in its own phase, the coarse grains released, it grows back to its size
     engine.state.fixed[:] = 0
@@ -109,3 +110,50 @@ def test_nothing_waits_nothing_changes():
     runner, r_final, growing, pk = _squeeze()
     engine = runner.engine
     assert common._relieve_squeezed(engine, np.zeros(3, dtype=bool), r_final, pk) == (0, 0)
+
+
+def _pressed_into_the_lid():
+    """A fine between a coarse grain growing (held) and the lid: the gap closes to 0.1 mm."""
+    lid = 6.5e-3
+    x = np.array([[0.0, 0.0, lid - R_COARSE - 0.1e-3], [0.0, 0.0, lid - 0.9 * R_FINE]])
+    r_final = np.array([R_COARSE, R_FINE])
+    start = np.array([0.8 * R_COARSE, 0.9 * R_FINE])
+    state = ParticleState.from_arrays(x, start, 2650.0, friction=0.0, fixed=np.array([1, 0]))
+    walls = WallSet.periodic_box(PERIOD, PERIOD, lid, friction=0.0)
+    engine = DEMEngine(state, walls, LinearContactModel(effective_modulus=1e8), dt=2e-7,
+                       gravity=(0.0, 0.0, 0.0), local_damping=0.7)
+    pk = PackingParameters(stage_steps=2000, growth_overlap_ratio=0.02)
+    return StageRunner(engine, 2e-7, pk, None), r_final, np.array([True, False]), pk, lid
+
+
+def test_a_grain_pressed_into_a_wall_is_squeezed_too():
+    """The lid counts as a neighbour: the fine is shrunk once, then moved clear of the lid
+    (the experiment element's 37.5 um fine went through its lid at step 637,051)."""
+    runner, r_final, growing, pk, lid = _pressed_into_the_lid()
+    engine = runner.engine
+    common._grow(runner, r_final, growing, pk, servo=False)
+    s = engine.state
+    assert s.radius[0] == pytest.approx(R_COARSE, rel=1e-12)
+    assert s.radius[1] == pytest.approx(0.9 * common.SQUEEZED_SHRINK * R_FINE, rel=1e-12)
+    assert s.x[1, 2] + s.radius[1] <= lid * (1 + 1e-12)  # inside, below the lid
+    assert np.linalg.norm(s.x[1, :2]) > 0.5e-3  # moved off the coarse grain's top, where it sat
+    d = engine.cell.separation(s.x[0:1] - s.x[1])
+    assert np.linalg.norm(d) - s.radius[0] - s.radius[1] >= -common.SQUEEZED_OVERLAP_RATIO * s.radius[1]
+
+
+def test_a_wall_alone_squeezes():
+    """No neighbour, only the lid pressed 0.3 r into a waiting fine: shrunk once, and pressed
+    again at the floor, moved below the lid."""
+    lid = 6.5e-3
+    r0 = 0.9 * R_FINE
+    state = ParticleState.from_arrays(np.array([[0.0, 0.0, lid - 0.7 * r0]]), np.array([r0]), 2650.0, friction=0.0)
+    engine = DEMEngine(state, WallSet.periodic_box(PERIOD, PERIOD, lid, friction=0.0),
+                       LinearContactModel(effective_modulus=1e8), dt=2e-7, gravity=(0.0, 0.0, 0.0))
+    pk = PackingParameters()
+    waiting, r_final = np.array([True]), np.array([R_FINE])
+    assert common._wall_overlap(engine, np.array([0]))[0] == pytest.approx(0.3 * r0, rel=1e-9)
+    assert common._relieve_squeezed(engine, waiting, r_final, pk) == (1, 0)
+    state.x[0, 2] = lid - 0.5 * state.radius[0]  # pressed in again, at the floor now
+    assert common._relieve_squeezed(engine, waiting, r_final, pk) == (0, 1)
+    assert state.x[0, 2] + state.radius[0] <= lid
+    assert state.radius[0] == pytest.approx(0.5 * r0, rel=1e-12)

@@ -543,11 +543,15 @@ def _grow(runner: "StageRunner", r_final: np.ndarray, growing: np.ndarray, pk, s
     resumed = runner.journal.resume_loop()
     if resumed is not None:  # a resumed packing: the growth goes on where it was saved
         start, current, first = runner.resumed_start(resumed["start"]), resumed["current"], resumed["first"]
+    log.info("growth of %d grains from %.3g of their size (step %d, %d waiting)", int(growing.sum()), current,
+             engine.steps, int(waiting.sum()))
     while current < 1.0:
         current = min(1.0, current * (1.0 + eps))
         before = float(np.sum(state.radius**3))
         radius = state.radius.copy()
-        radius[growing] = r_final[growing] * current
+        # each grain from where it is: a grain shrunk while it waited (below) catches up
+        # with the others, which do not shrink back to it (for a uniform start, the same)
+        radius[growing] = np.maximum(radius[growing], r_final[growing] * current)
         engine.set_radii(radius)
         _relieve_squeezed(engine, waiting, r_final, pk)
         growth = float(np.sum(state.radius**3)) / before  # solid volume ratio
@@ -575,13 +579,15 @@ def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarra
     ``SQUEEZED_OVERLAP_RATIO`` x their radius (the overlaps of the listed pairs at the grains'
     positions now): each is shrunk by ``SQUEEZED_SHRINK`` while that keeps it at or above
     ``SQUEEZED_FLOOR`` x its final radius ``r_final`` [m], and moved to a free spot
-    (:func:`_free_spot`) once it is there. The step is lowered to ``timestep_safety`` x the
+    (:func:`_free_spot`, within the band of the waiting grains' centres widened by its
+    diameter) once it is there; a wall pressed into it counts as a neighbour
+    (:func:`_wall_overlap`). The step is lowered to ``timestep_safety`` x the
     critical one where the smaller grains need it (until the next
     :meth:`StageRunner.choose_timestep`, after they have grown back). Returns (shrunk, moved).
     Nothing is read or changed without waiting grains (the settled and confined preparations
     have none). The move depends only on the state and the step count, so a packing resumed
     from its journal repeats it."""
-    if not waiting.any() or engine.neighbors.n_pairs == 0:
+    if not waiting.any():
         return 0, 0
     s, nb = engine.state, engine.neighbors
     i, j = nb.first.astype(np.int64), nb.col.astype(np.int64)
@@ -591,9 +597,11 @@ def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarra
     if engine.cell is not None:
         d = engine.cell.separation(d)
     overlap = s.radius[i] + s.radius[j] - np.sqrt(np.einsum("ij,ij->i", d, d))
+    w = np.flatnonzero(waiting)
     squeezed = np.unique(np.concatenate([
         i[waiting[i] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[i])],
-        j[waiting[j] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[j])]]))
+        j[waiting[j] & (overlap > SQUEEZED_OVERLAP_RATIO * s.radius[j])],
+        w[_wall_overlap(engine, w) > SQUEEZED_OVERLAP_RATIO * s.radius[w]]]))
     if not squeezed.size:
         return 0, 0
     shrink = s.radius[squeezed] * SQUEEZED_SHRINK >= SQUEEZED_FLOOR * r_final[squeezed] * (1.0 - 1e-12)
@@ -603,7 +611,8 @@ def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarra
     band = s.x[waiting, 2]
     moved = 0
     for k in stuck:
-        spot = _free_spot(engine, int(k), float(band.min()), float(band.max()))
+        reach = 2.0 * float(s.radius[k])  # a grain pressed into a plate finds room below it
+        spot = _free_spot(engine, int(k), float(band.min()) - reach, float(band.max()) + reach)
         if spot is None:
             log.warning("growth: waiting grain %d squeezed at %.2g of its radius and no free spot found "
                         "for it", int(s.ids[k]), float(s.radius[k] / r_final[k]))
@@ -623,6 +632,24 @@ def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarra
     return int(shrunk.size), moved
 
 
+def _wall_overlap(engine: DEMEngine, grains: np.ndarray) -> np.ndarray:
+    """The largest overlap [m] of each of ``grains`` (slots) with an active wall, 0 or less
+    where it touches none: a grain pressed into the piston or the plate by a growing grain is
+    squeezed as much as one pressed between two (the experiment element's 37.5 um fine went
+    through the lid at step 637,051)."""
+    s = engine.state
+    x, r = s.x[grains], s.radius[grains]
+    worst = np.full(grains.size, -np.inf)
+    for p in engine.walls.planes:
+        if p.active:  # a screen's grains finer than its opening pass it
+            o = r - (x - np.asarray(p.point)) @ np.asarray(p.normal)
+            worst = np.maximum(worst, np.where(r >= p.passes_below, o, -np.inf))
+    for c in engine.walls.cylinders:
+        if c.active:
+            worst = np.maximum(worst, r - (c.radius - np.hypot(x[:, 0] - c.center[0], x[:, 1] - c.center[1])))
+    return worst
+
+
 def _free_spot(engine: DEMEngine, k: int, z_lo: float, z_hi: float) -> np.ndarray | None:
     """A position [m] for grain ``k`` at its radius with no overlap of another grain or an
     active wall, its height in [``z_lo``, ``z_hi``] and across the cell (or the grains' lateral
@@ -633,22 +660,23 @@ def _free_spot(engine: DEMEngine, k: int, z_lo: float, z_hi: float) -> np.ndarra
     others = np.ones(s.n, dtype=bool)
     others[k] = False
     x, rad = s.x[others], s.radius[others]
-    reach = r + float(rad.max())
+    reach = r + (float(rad.max()) if rad.size else 0.0)
     periodic = engine.cell is not None
     if periodic:
         lo, hi = engine.cell.lo[:2], engine.cell.hi[:2]
     else:
-        lo, hi = x[:, :2].min(axis=0), x[:, :2].max(axis=0)
+        lo, hi = s.x[:, :2].min(axis=0), s.x[:, :2].max(axis=0)
     rng = np.random.default_rng([int(engine.steps), k])
     if periodic:  # positions in [0, L) laterally; z unbounded (a period far above the band)
-        span = float(max(x[:, 2].max(), z_hi) - min(x[:, 2].min(), z_lo)) + 4.0 * reach
-        z0 = min(float(x[:, 2].min()), z_lo) - reach
+        z_all = np.concatenate([x[:, 2], [z_lo, z_hi]])
+        span = float(z_all.max() - z_all.min()) + 4.0 * reach
+        z0 = float(z_all.min()) - reach
         box = np.array([engine.cell.width, engine.cell.depth, span])
         shift = np.array([lo[0], lo[1], z0])
         tree = cKDTree(np.mod(x - shift, box), boxsize=box)
     else:
         tree = cKDTree(x)
-    planes = [p for p in engine.walls.planes if p.active]
+    planes = [p for p in engine.walls.planes if p.active and r >= p.passes_below]
     cylinders = [c for c in engine.walls.cylinders if c.active]
     for _ in range(RELOCATION_BATCHES):
         p = np.column_stack([rng.uniform(lo[0], hi[0], RELOCATION_BATCH),
