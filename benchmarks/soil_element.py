@@ -159,7 +159,12 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None)
 
 def save_state() -> list[Path]:
     """Copy the resumable files (:data:`STATE_FILES`) of every folder under runs/soil-element/
-    that is not a finished run into :data:`STATE` (the same layout); returns the copies."""
+    that is not a finished run into :data:`STATE` (the same layout), in place of what was
+    kept before (a finished packing's checkpoint is not kept again); returns the copies. What
+    runs/ lacks is restored first, so a new checkout keeps its state."""
+    restore_state()
+    if STATE.exists():
+        shutil.rmtree(STATE)
     kept = []
     for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
         summary = folder / "summary.json"
