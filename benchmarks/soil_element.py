@@ -79,6 +79,10 @@ EXPERIMENT_FAILURE_GRADIENT = 0.38
 SEED_MODEL_GRADIENT = 4.0
 SEED_GRADIENT_FACTOR = 10.0
 FIGURES = ROOT / "docs" / "figures" / "soil-element"
+#: what the report keeps of a run whose folder it has (its specimen line and its section),
+#: committed, so a report written in a checkout without the finished run's folder (runs/ is
+#: not committed) still has them
+FINISHED = SCENARIOS / "finished"
 #: what a study keeps between sessions (``--save-state``, committed; runs/ is not): per
 #: packing and run folder, the files that resume it
 STATE = SCENARIOS / "state"
@@ -298,10 +302,9 @@ def write_report(reading: str = "") -> Path:
     if reading:
         parts += ["## Reading", "", reading, ""]
     parts += ["## (a) The container", "", "\n".join(rows), "", "Specimens:", ""]
-    parts += [specimen_line(name) for name in PERIODIC] + [""]
-    for name in PERIODIC:
-        if (RUNS / name / "timeseries.csv").exists():
-            parts.append(seed_study.variant_section(name, RUNS / name))
+    kept = {name: _kept_sections(name) for name in PERIODIC}
+    parts += [kept[name][0] for name in PERIODIC] + [""]
+    parts += [kept[name][1] for name in PERIODIC if kept[name][1]]
     parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
     parts += experiment_section()
     figure = write_outlet_figure()
@@ -312,6 +315,21 @@ def write_report(reading: str = "") -> Path:
     parts += scaling_section()
     DOC.write_text("\n".join(parts))
     return DOC
+
+
+def _kept_sections(name: str) -> tuple[str, str]:
+    """A variant's specimen line and run section: from its folders where they are here (and
+    then kept in :data:`FINISHED`), else as kept, else what there is (not packed, not run)."""
+    kept = FINISHED / f"{name}.md"
+    if (RUNS / name / "timeseries.csv").exists() and (RUNS / "specimens" / name / "specimen.h5").exists():
+        line, section = specimen_line(name), seed_study.variant_section(name, RUNS / name)
+        FINISHED.mkdir(parents=True, exist_ok=True)
+        kept.write_text(line + "\n\n" + section)
+        return line, section
+    if kept.exists():
+        line, _, section = kept.read_text().partition("\n\n")
+        return line, section
+    return specimen_line(name), ""
 
 
 def _series(name: str) -> Path | None:
@@ -385,6 +403,7 @@ def write_outlet_figure() -> Path | None:
         v = np.array([st.outlet_velocity for st in c.steps])
         ax.plot(g, v, "o-", label="outlet velocity, end of step")
         ax.plot(g, [st.darcy_velocity for st in c.steps], "k--", lw=0.8, label="Darcy line (first 2 steps)")
+        ax.plot(g, v[0] / g[0] * g, "k:", lw=0.8, label="Darcy line (first step)")
         if name in EXPERIMENT:
             ax.axvline(EXPERIMENT_FAILURE_GRADIENT, color="r", lw=0.8, label="experiment's failure, 0.38")
         if c.skeleton_deformation.gradient is not None:
@@ -412,7 +431,7 @@ def scaling_section() -> list[str]:
             "test-model-i0.4.toml and test-model-i4.toml as they are, one specimen) at i = 0.4 for "
             "T = 0.5 s and at i = 4.0 for T = 0.05 s. The seed claims that porosity and seepage "
             "velocity follow the same trend in scaled time t / T. Values at t / T = 0.1, 0.25, 0.5, "
-            "0.75, 1 (the row nearest)."), "",
+            "0.75, 1 (the last row at or before)."), "",
            "| run | t / T | t [s] | mean porosity | outlet velocity [m/s] | fines lost [%] |",
            "|---|---|---|---|---|---|"]
     for name in SCALING:
@@ -425,8 +444,10 @@ def scaling_section() -> list[str]:
         s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
         T = 0.5 if name == "seed-i0.4" else 0.05
         for f in (0.1, 0.25, 0.5, 0.75, 1.0):
-            i = int(np.argmin(np.abs(s["time"] - f * T)))
-            if s["time"][i] < f * T - 0.05 * T:
+            # the last row at or before f T (a tie between two rows goes to the earlier, as
+            # the runs' own times and their 4-digit extracts both give it)
+            i = int(np.searchsorted(s["time"], f * T * (1.0 + 1e-9), side="right")) - 1
+            if i < 0 or s["time"][i] < f * T - 0.05 * T:
                 break
             out.append(f"| {name} | {f:g} | {s['time'][i]:.4g} | {s['porosity_mean'][i]:.4f} | "
                        f"{s['outlet_velocity'][i]:.3g} | {s['mass_loss_fine_percent'][i]:.3g} |")

@@ -8,6 +8,7 @@ test_seed_reproduction_readings.py does for the tube.
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from erodem.io.outputs import read_series
 from erodem.report.critical import BELOW_FIRST_STEP, RESOLVED, conclude
@@ -32,10 +33,26 @@ def test_the_periodic_cell_heaves_one_step_above_its_terzaghi_gradient_the_tube_
     assert tube.last_without > 2.5 * TERZAGHI_PERIODIC_1X
 
 
-def test_the_periodic_cells_fines_move_at_the_first_step_and_none_is_lost_before_the_heave():
-    c = _conclusion(DATA / "soil-element" / "periodic-1x.csv")
+#: Terzaghi's gradient of the periodic-2x specimen (n = 0.3601)
+TERZAGHI_PERIODIC_2X = 1.65 * (1.0 - 0.3601)
+
+
+def test_the_two_periodic_widths_agree_within_one_ramp_step():
+    """The element-size check of (a): the cell twice as wide (35.45 mm, 4.7 coarse diameters)
+    heaves in the same step as the cell of the tube's cross-section, the first step above
+    its own Terzaghi gradient; the seed's ramp steps by 1."""
+    narrow = _conclusion(DATA / "soil-element" / "periodic-1x.csv").skeleton_deformation
+    wide = _conclusion(DATA / "soil-element" / "periodic-2x.csv").skeleton_deformation
+    assert (wide.status, wide.gradient, wide.last_without, wide.first_with) == (RESOLVED, 2.0, 1.0, 2.0)
+    assert abs(wide.gradient - narrow.gradient) <= 1.0
+    assert wide.last_without < TERZAGHI_PERIODIC_2X < wide.first_with
+
+
+@pytest.mark.parametrize("cell", ["periodic-1x", "periodic-2x"])
+def test_the_periodic_cells_fines_move_at_the_first_step_and_none_is_lost_before_the_heave(cell):
+    c = _conclusion(DATA / "soil-element" / f"{cell}.csv")
     assert c.initiation.status == BELOW_FIRST_STEP
-    s = read_series(DATA / "soil-element" / "periodic-1x.csv")
+    s = read_series(DATA / "soil-element" / f"{cell}.csv")
     t, loss = np.asarray(s["time"]), np.asarray(s["mass_loss_fine_percent"], float)
     assert np.all(loss[t <= 0.2 + 1e-9] == 0.0)
 
