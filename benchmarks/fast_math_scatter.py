@@ -42,13 +42,12 @@ import os, shutil, sys
 os.environ["NUMBA_NUM_THREADS"] = "1"
 from erodem.config.scenario import load_scenario, parse_scenario_text
 from erodem.coupling.cfddem import DEFAULT_POROSITY_FILTER_TIME_S
-from erodem.engine import DEMEngine
 from erodem.simulation import DEFAULT_SCENARIO, Simulation
 scenario, run_dir, specimen, fast, perturb, lever = sys.argv[1:7]
 text = DEFAULT_SCENARIO if scenario == "-" else open(scenario).read()
 sc = parse_scenario_text(DEFAULT_SCENARIO) if scenario == "-" else load_scenario(scenario)
-if lever == "fast_math":
-    DEMEngine.__init__.__kwdefaults__["fast_math"] = fast == "1"
+if lever == "fast_math":  # the scenario key (build.py passes it to the engine)
+    sc = sc.model_copy(update={"dem": sc.dem.model_copy(update={"fast_math": fast == "1"})})
 elif fast == "1":
     sc = sc.model_copy(update={"coupling": sc.coupling.model_copy(update={"drag_update": "exchange"})})
 if perturb == "1":
