@@ -231,6 +231,7 @@ def packing_progress(name: str) -> str:
     when = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
     return (f" Packing in progress: at {p.get('operation')!r} (operation {int(p.get('operation_index', 0)) + 1}), "
             f"{int(p.get('steps', 0)):,} steps, {float(p.get('wall_time_s', 0.0)) / 3600:.2f} h of packing "
+            f"(wall clock, pauses of a stopped process included) "
             f"(checkpoint of {when}).")
 
 
@@ -310,7 +311,8 @@ def write_report(reading: str = "") -> Path:
     figure = write_outlet_figure()
     if figure is not None:
         parts += ["The outlet velocity at the end of each step against its gradient (the seed's Fig. 13), "
-                  "with each run's Darcy line (fitted to its first two steps, as the classifier does):", "",
+                  "with two Darcy lines: through the first step, and fitted to the first two steps (the "
+                  "classifier's):", "",
                   f"![outlet velocity against gradient]({figure.relative_to(DOC.parent).as_posix()})", ""]
     parts += scaling_section()
     DOC.write_text("\n".join(parts))
