@@ -170,10 +170,13 @@ def save_state() -> list[Path]:
     if STATE.exists():
         shutil.rmtree(STATE)
     kept = []
-    for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
+    def finished(folder: Path) -> bool:
         summary = folder / "summary.json"
-        if summary.exists() and json.loads(summary.read_text()).get("status") == "completed":
-            continue  # finished: its extract is what the study keeps
+        return summary.exists() and json.loads(summary.read_text()).get("status") == "completed"
+
+    for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
+        if finished(folder) or (folder.parent == RUNS / "specimens" and finished(RUNS / folder.name)):
+            continue  # finished (a run, or the specimen of a finished run): its extract is kept
         for name in STATE_FILES:
             src = folder / name
             if src.exists():
