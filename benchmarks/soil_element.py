@@ -288,11 +288,9 @@ def write_report(reading: str = "") -> Path:
             "|---|---|---|---|---|",
             _conclusion_row("tube (seed study, settled-pgf)", tube, "Ø 20 mm tube, wall friction 0.5")]
     for name, width in PERIODIC.items():
-        series = RUNS / name / "timeseries.csv"
-        if not series.exists():
-            series = EXTRACTS / f"{name}.csv"
+        series = _series(name)
         label = f"periodic {width * 1e3:.2f} mm ({width / 7.5e-3:.2f} d_coarse)"
-        rows.append(_conclusion_row(name, series, label) if series.exists() else f"| {name} | {label} | not run yet | | |")
+        rows.append(_conclusion_row(name, series, label) if series else f"| {name} | {label} | not run yet | | |")
     parts = [
         "# The soil-element study: the soil's critical gradient, not the container's",
         "",
@@ -440,10 +438,8 @@ def scaling_section() -> list[str]:
            "| run | t / T | t [s] | mean porosity | outlet velocity [m/s] | fines lost [%] |",
            "|---|---|---|---|---|---|"]
     for name in SCALING:
-        series = RUNS / name / "timeseries.csv"
-        if not series.exists():
-            series = EXTRACTS / f"{name}.csv"
-        if not series.exists():
+        series = _series(name)
+        if series is None:
             out.append(f"| {name} | not run yet | | | | |")
             continue
         s = {k: np.asarray(v, float) for k, v in read_series(series).items()}

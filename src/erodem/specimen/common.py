@@ -624,7 +624,8 @@ def _relieve_squeezed(engine: DEMEngine, waiting: np.ndarray, r_final: np.ndarra
         engine.grains.plane_shear[:, k] = 0.0
         engine.grains.cyl_shear[:, k] = 0.0
         moved += 1
-    engine.set_radii(radius)  # the list rebuilt: the moved grains' new neighbours found
+    if shrunk.size or moved:
+        engine.set_radii(radius)  # the list rebuilt: the moved grains' new neighbours found
     if shrunk.size:
         engine.dt = min(engine.dt, pk.timestep_safety * engine.critical_timestep().critical)
     log.info("growth: %d waiting grain(s) squeezed past %.2g r: %d shrunk by %.2g, %d moved", squeezed.size,
@@ -638,16 +639,22 @@ def _wall_overlap(engine: DEMEngine, grains: np.ndarray) -> np.ndarray:
     squeezed as much as one pressed between two (the experiment element's 37.5 um fine went
     through the lid at step 637,051)."""
     s = engine.state
-    x, r = s.x[grains], s.radius[grains]
-    worst = np.full(grains.size, -np.inf)
-    for p in engine.walls.planes:
-        if p.active:  # a screen's grains finer than its opening pass it
-            o = r - (x - np.asarray(p.point)) @ np.asarray(p.normal)
-            worst = np.maximum(worst, np.where(r >= p.passes_below, o, -np.inf))
-    for c in engine.walls.cylinders:
+    return -_wall_clearance(engine.walls, s.x[grains], s.radius[grains])
+
+
+def _wall_clearance(walls: WallSet, x: np.ndarray, r) -> np.ndarray:
+    """The smallest gap [m] between spheres of radius ``r`` [m] (one, or one each) centred at
+    ``x`` [m] and the active walls they do not pass (a screen passes grains finer than its
+    opening); negative where they overlap one, +inf without walls."""
+    gap = np.full(len(x), np.inf)
+    for p in walls.planes:
+        if p.active:
+            g = (x - np.asarray(p.point)) @ np.asarray(p.normal) - r
+            gap = np.minimum(gap, np.where(r >= p.passes_below, g, np.inf))
+    for c in walls.cylinders:
         if c.active:
-            worst = np.maximum(worst, r - (c.radius - np.hypot(x[:, 0] - c.center[0], x[:, 1] - c.center[1])))
-    return worst
+            gap = np.minimum(gap, c.radius - np.hypot(x[:, 0] - c.center[0], x[:, 1] - c.center[1]) - r)
+    return gap
 
 
 def _free_spot(engine: DEMEngine, k: int, z_lo: float, z_hi: float) -> np.ndarray | None:
@@ -676,17 +683,11 @@ def _free_spot(engine: DEMEngine, k: int, z_lo: float, z_hi: float) -> np.ndarra
         tree = cKDTree(np.mod(x - shift, box), boxsize=box)
     else:
         tree = cKDTree(x)
-    planes = [p for p in engine.walls.planes if p.active and r >= p.passes_below]
-    cylinders = [c for c in engine.walls.cylinders if c.active]
     for _ in range(RELOCATION_BATCHES):
         p = np.column_stack([rng.uniform(lo[0], hi[0], RELOCATION_BATCH),
                              rng.uniform(lo[1], hi[1], RELOCATION_BATCH),
                              rng.uniform(z_lo, z_hi, RELOCATION_BATCH)])
-        ok = np.ones(RELOCATION_BATCH, dtype=bool)
-        for w in planes:
-            ok &= (p - np.asarray(w.point)) @ np.asarray(w.normal) >= r
-        for c in cylinders:
-            ok &= np.hypot(p[:, 0] - c.center[0], p[:, 1] - c.center[1]) <= c.radius - r
+        ok = _wall_clearance(engine.walls, p, r) >= 0.0
         q = np.mod(p - shift, box) if periodic else p
         for m in np.flatnonzero(ok):
             near = tree.query_ball_point(q[m], reach)
