@@ -17,7 +17,7 @@ from a bounded run.
 
 usage: python benchmarks/pack_time.py [--cases test-model,prototype] [--threads 2]
                                       [--preparation settled|confined] [--max-wall S]
-                                      [--set key=value ...] [-o DIR]
+                                      [--set key=value ...] [--live] [-o DIR]
 """
 
 from __future__ import annotations
@@ -50,14 +50,17 @@ class WallBudget(Exception):
 class StageClock:
     """Progress callback: per-stage steps, simulated and wall time from the checks."""
 
-    def __init__(self, max_wall: float | None):
+    def __init__(self, max_wall: float | None, live: bool = False):
         self.max_wall = max_wall
+        self.live = live
         self.t0 = time.perf_counter()
         self.rows: list[dict] = []
 
     def __call__(self, ev) -> None:
         now = time.perf_counter() - self.t0
         if not self.rows or self.rows[-1]["stage"] != ev.stage:
+            if self.live and self.rows:
+                print(self.line(self.rows[-1]), flush=True)
             self.rows.append({"stage": ev.stage, "steps0": ev.steps, "time0": ev.time, "wall0": now,
                               "ratio0": ev.unbalanced_force_ratio})
         row = self.rows[-1]
@@ -66,15 +69,17 @@ class StageClock:
         if self.max_wall is not None and now > self.max_wall:
             raise WallBudget
 
+    @staticmethod
+    def line(r: dict) -> str:
+        """One stage's row: steps, simulated and wall time, rate, step, ratio, overlap."""
+        steps, wall = r["steps"] - r["steps0"], r["wall"] - r["wall0"]
+        rate = steps / wall if wall > 0 else float("nan")
+        return (f"    {r['stage']:<11s} {steps:>9,d} steps {r['time'] - r['time0']:9.4f} s sim "
+                f"{wall:8.1f} s wall ({rate:7.0f} steps/s) dt {r['dt']:.3g} s ratio "
+                f"{r['ratio0']:.2e} -> {r['ratio']:.2e}, overlap {r['overlap']:.2e}")
+
     def table(self) -> str:
-        lines = []
-        for r in self.rows:
-            steps, wall = r["steps"] - r["steps0"], r["wall"] - r["wall0"]
-            rate = steps / wall if wall > 0 else float("nan")
-            lines.append(f"    {r['stage']:<11s} {steps:>9,d} steps {r['time'] - r['time0']:9.4f} s sim "
-                         f"{wall:8.1f} s wall ({rate:7.0f} steps/s) dt {r['dt']:.3g} s ratio "
-                         f"{r['ratio0']:.2e} -> {r['ratio']:.2e}, overlap {r['overlap']:.2e}")
-        return "\n".join(lines)
+        return "\n".join(self.line(r) for r in self.rows)
 
 
 def warm_up() -> None:
@@ -104,6 +109,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="override sample.packing keys")
     ap.add_argument("--no-warm-up", action="store_true")
+    ap.add_argument("--live", action="store_true", help="print each stage's row as it ends")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
     numba.set_num_threads(args.threads)
@@ -120,7 +126,7 @@ def main(argv=None) -> int:
         spec = dataclasses.replace(spec, packing=packing,
                                    preparation=args.preparation or spec.preparation)
         dem = DemSettings.from_scenario(scenario.dem)
-        clock = StageClock(args.max_wall)
+        clock = StageClock(args.max_wall, live=args.live)
         t0 = time.perf_counter()
         try:
             sp = generate(spec, dem=dem, progress=clock)

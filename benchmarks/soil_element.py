@@ -60,6 +60,12 @@ CELLS_ACROSS_SAME_SECTION = 4
 FLUID_CELL_M = SAME_SECTION_WIDTH_M / CELLS_ACROSS_SAME_SECTION
 #: variant -> cell width [m]; the tube is the seed study's run
 PERIODIC = {"periodic-1x": SAME_SECTION_WIDTH_M, "periodic-2x": 2.0 * SAME_SECTION_WIDTH_M}
+#: issue 23 item 2, the settled prototype: the tube variant's scenario (settled, the SPEC's
+#: force model, lid removed) in the prototype's Ø 40 x 80 mm tube (5.3 coarse diameters wide,
+#: against the test model's 2.67) with the prototype's fluid cells and headroom
+#: (examples/prototype-ramp.toml): does the wall's hold on the skeleton (the tube's heave at 4)
+#: shrink with the width? Variant -> (diameter, height, target porosity, fluid cell, headroom) [m, -]
+PROTOTYPE = {"prototype-settled": (0.040, 0.080, 0.30, 8e-3, 0.04)}
 #: the seed's ramp (seed_reproduction.RAMP); simulated seconds of the periodic variants: five
 #: steps, one past the tube's heave at 4
 DURATION_S = 0.5
@@ -107,11 +113,34 @@ def scenario_doc(width: float, duration: float) -> dict:
     return doc
 
 
+def prototype_doc(diameter: float, height: float, porosity: float, cell: float, headroom: float,
+                  duration: float) -> dict:
+    """The tube variant's scenario in the prototype's tube (issue 23 item 2): the container, the
+    target porosity (the grain count), the fluid cells and the headroom of the prototype."""
+    import tomllib
+
+    doc = tomllib.loads(BASE.read_text())
+    doc["name"] = (f"prototype, seed ramp i = 1, 2, ..., settled, Ø {diameter * 1e3:.0f} x {height * 1e3:.0f} mm "
+                   f"tube ({diameter / 7.5e-3:.2f} coarse diameters wide)")
+    doc["sample"]["container"] = {"diameter": diameter, "height": height}
+    doc["sample"]["porosity"] = porosity
+    doc["fluid"]["cell_size"] = cell
+    doc["fluid"]["headroom"] = headroom
+    doc["loading"]["duration"] = duration
+    return doc
+
+
 def write_scenarios(duration: float) -> dict[str, Path]:
     from erodem.config.toml import dumps
 
     SCENARIOS.mkdir(parents=True, exist_ok=True)
     paths = {}
+    for name, sizes in PROTOTYPE.items():
+        path = SCENARIOS / f"{name}.toml"
+        if not path.exists():
+            path.write_text("# issue 23 item 2: written by benchmarks/soil_element.py; run it there.\n"
+                            + dumps(prototype_doc(*sizes, duration)))
+        paths[name] = path
     for name, width in PERIODIC.items():
         path = SCENARIOS / f"{name}.toml"
         if not path.exists():  # written once: a resumed study keeps its scenarios
@@ -266,7 +295,7 @@ def write_extracts() -> list[Path]:
 
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
-    for name in list(PERIODIC) + list(SCALING) + list(EXPERIMENT):
+    for name in list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT):
         summary = RUNS / name / "summary.json"
         if not summary.exists() or json.loads(summary.read_text()).get("status") != "completed":
             continue
@@ -291,6 +320,10 @@ def write_report(reading: str = "") -> Path:
         series = _series(name)
         label = f"periodic {width * 1e3:.2f} mm ({width / 7.5e-3:.2f} d_coarse)"
         rows.append(_conclusion_row(name, series, label) if series else f"| {name} | {label} | not run yet | | |")
+    for name, (diameter, *_) in PROTOTYPE.items():
+        series = _series(name)
+        label = f"Ø {diameter * 1e3:.0f} mm tube ({diameter / 7.5e-3:.2f} d_coarse), wall friction 0.5"
+        rows.append(_conclusion_row(name, series, label) if series else f"| {name} | {label} | not run yet | | |")
     parts = [
         "# The soil-element study: the soil's critical gradient, not the container's",
         "",
@@ -304,9 +337,10 @@ def write_report(reading: str = "") -> Path:
     if reading:
         parts += ["## Reading", "", reading, ""]
     parts += ["## (a) The container", "", "\n".join(rows), "", "Specimens:", ""]
-    kept = {name: _kept_sections(name) for name in PERIODIC}
-    parts += [kept[name][0] for name in PERIODIC] + [""]
-    parts += [kept[name][1] for name in PERIODIC if kept[name][1]]
+    tubes = list(PERIODIC) + list(PROTOTYPE)
+    kept = {name: _kept_sections(name) for name in tubes}
+    parts += [kept[name][0] for name in tubes] + [""]
+    parts += [kept[name][1] for name in tubes if kept[name][1]]
     parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
     parts += experiment_section()
     figure = write_outlet_figure()
@@ -457,7 +491,8 @@ def scaling_section() -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", choices=sorted(PERIODIC) + sorted(SCALING) + sorted(EXPERIMENT),
+    ap.add_argument("--only", nargs="+",
+                    choices=sorted(PERIODIC) + sorted(PROTOTYPE) + sorted(SCALING) + sorted(EXPERIMENT),
                     help="variants (default: all)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--report", action="store_true",
@@ -478,7 +513,7 @@ def main(argv=None) -> int:
 
         numba.set_num_threads(args.threads)
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
-        for name in args.only or list(PERIODIC) + list(SCALING) + list(EXPERIMENT):
+        for name in args.only or list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT):
             run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
     if args.extract:
         for path in write_extracts():

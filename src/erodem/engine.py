@@ -108,21 +108,28 @@ class AutoTimestep:
         A period [s] the step must divide into whole steps (the fluid step of a coupled
         run): the step is then ``quantum / k`` for the smallest integer ``k`` that keeps
         it under the bound, so exchanges stay on the fluid step.
+    largest : float, optional
+        The longest step [s] (the packing's ``timestep_factor`` x the run's step).
     """
 
     safety: float
     quantum: float | None = None
+    largest: float | None = None
 
     def __post_init__(self):
         if not 0.0 < self.safety <= 1.0:
             raise ValueError(f"timestep_safety = {self.safety!r}; allowed range is (0, 1]")
         if self.quantum is not None and not (self.quantum > 0.0 and math.isfinite(self.quantum)):
             raise ValueError(f"timestep quantum = {self.quantum!r}; must be a finite period > 0 s")
+        if self.largest is not None and not self.largest > 0.0:
+            raise ValueError(f"largest step = {self.largest!r}; must be > 0 s")
 
     def step_for(self, critical: float) -> float:
         """The step [s] for a critical step ``critical`` [s]: the largest that stays
-        at or under ``safety x critical`` and, with a quantum, divides it."""
+        at or under ``safety x critical`` (and ``largest``) and, with a quantum, divides it."""
         bound = self.safety * critical
+        if self.largest is not None:
+            bound = min(bound, self.largest)
         if self.quantum is None:
             return bound
         return self.quantum / steps_per_period(self.quantum, bound)
@@ -591,11 +598,13 @@ class DEMEngine:
             return 1
         return self.adapt_timestep()
 
-    def set_auto_timestep(self, safety: float, quantum: float | None = None) -> float:
+    def set_auto_timestep(self, safety: float, quantum: float | None = None,
+                          largest: float | None = None) -> float:
         """Choose the step automatically from now on (:class:`AutoTimestep`): at once, at
-        every list rebuild and, with a quantum, at the start of each :meth:`run_for`.
-        Returns the step [s] chosen now."""
-        self.auto_timestep = AutoTimestep(float(safety), None if quantum is None else float(quantum))
+        every list rebuild and, with a quantum, at the start of each :meth:`run_for`;
+        at most ``largest`` [s] when given. Returns the step [s] chosen now."""
+        self.auto_timestep = AutoTimestep(float(safety), None if quantum is None else float(quantum),
+                                          None if largest is None else float(largest))
         self.adapt_timestep(grow=True)
         return self.dt
 

@@ -104,6 +104,13 @@ DEFAULT_INITIAL_RADIUS_SCALE = 0.8
 #: difference scheme with local damping: 0.2-0.5, e.g. Itasca's PFC manual; 0.3 keeps
 #: margin for new contacts between checks)
 DEFAULT_TIMESTEP_SAFETY = 0.3
+#: allowed values of sample.packing.timestep_bound (docs/specimen.md, "Packing step"):
+#: "contacts", the critical step of the contacts at a stage's start (chosen once a stage,
+#: halved when a rebuild finds it above the critical step); "list", that of every contact
+#: that can form before the next list rebuild (the Verlet list's pairs, as the run's
+#: automatic step: erodem.engine.AutoTimestep), re-chosen at every rebuild
+PACKING_TIMESTEP_BOUNDS = ("contacts", "list")
+DEFAULT_PACKING_TIMESTEP_BOUND = "contacts"
 #: gravity x this at the start of settling (docs/specimen.md: settling to 1e-4 takes
 #: ~sqrt(factor) fewer steps; measured 9x fewer on the small test specimen with 100)
 DEFAULT_SETTLING_GRAVITY_FACTOR = 10.0
@@ -252,6 +259,8 @@ class Packing(_Section):
     local_damping: UnitDamping = Field(PACKING_LOCAL_DAMPING, description="Cundall alpha while packing [-]")
     timestep_factor: AtLeastOne = Field(50.0, description="largest packing step / the run's step [-]")
     timestep_safety: OpenUnit = Field(DEFAULT_TIMESTEP_SAFETY, description="packing step / critical step [-]")
+    timestep_bound: choice(*PACKING_TIMESTEP_BOUNDS) = Field(
+        DEFAULT_PACKING_TIMESTEP_BOUND, description="which contacts bound the packing step")
     settling_gravity_factor: AtLeastOne = Field(DEFAULT_SETTLING_GRAVITY_FACTOR,
                                                 description="gravity multiple at the start of settling [-]")
     unloading_stages: Count = Field(DEFAULT_UNLOADING_STAGES, description="stages back to plain gravity")

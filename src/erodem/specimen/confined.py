@@ -103,7 +103,7 @@ def generate_confined(spec: SampleSpec, dem: DemSettings, progress, checkpoint=N
     packing_dt = engine.dt
     # 3. at rest at the run's step (velocities zeroed: a freely rolling grain has no
     #    unbalanced force), final_steps cycled and the criterion checked again
-    engine.dt = dem.timestep
+    runner.use_run_timestep()
     state.v[:] = 0.0
     state.omega[:] = 0.0
     converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True,

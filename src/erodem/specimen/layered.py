@@ -311,7 +311,7 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
     runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True, check_overlap=True)
     packing_dt = engine.dt
     # 4. at rest at the run's step
-    engine.dt = dem.timestep
+    runner.use_run_timestep()
     if lay.seating_stress == 0.0:
         _set_lid(engine, measure.sample_height(state.x, state.radius))
     state.v[:] = 0.0

@@ -212,7 +212,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
         runner.choose_timestep()
         runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True)
     packing_dt = engine.dt
-    engine.dt = dem.timestep
+    runner.use_run_timestep()
     if pk.lid_servo:
         _set_lid(engine, measure.sample_height(state.x, state.radius))
     # at rest: a grain rolling freely on a flat (no unbalanced force, so neither the
@@ -230,7 +230,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
         _set_gravity(engine, submerged_gravity_factor(spec.density))
         runner.choose_timestep()
         runner.settle("submerged", limit=pk.max_steps, plateau=True, check_overlap=True)
-        engine.dt = dem.timestep
+        runner.use_run_timestep()
         state.v[:] = 0.0
         state.omega[:] = 0.0
         converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True)

@@ -116,10 +116,21 @@ class StageRunner:
         return self.journal.record(name, compute, rng)
 
     def choose_timestep(self) -> None:
-        """Packing step: ``timestep_safety`` x critical, within [run, factor x run]."""
+        """Packing step (``timestep_bound``): ``timestep_safety`` x the critical step of the
+        current contacts, within [run, factor x run] ("contacts"); or of every contact the
+        Verlet list allows, at most factor x run, re-chosen at every rebuild ("list")."""
         e, pk = self.engine, self.pk
+        if pk.timestep_bound == "list":
+            e.set_auto_timestep(pk.timestep_safety, largest=pk.timestep_factor * self.run_dt)
+            return
+        e.auto_timestep = None
         critical = e.critical_timestep().critical
         e.dt = max(self.run_dt, min(pk.timestep_factor * self.run_dt, pk.timestep_safety * critical))
+
+    def use_run_timestep(self) -> None:
+        """The run's own step from now on (the final cycles)."""
+        self.engine.auto_timestep = None
+        self.engine.dt = self.run_dt
 
     def run(self, nsteps: int) -> None:
         e = self.engine

@@ -153,6 +153,13 @@ _PACKING_DOC = """How the specimen is packed (radius expansion, then settling; d
         The last cycles use the run's own step.
     timestep_safety : float
         Packing step / critical step, in (0, 1).
+    timestep_bound : str
+        Which contacts the critical step is taken over: ``"contacts"``, those touching at
+        a stage's start (the step chosen once a stage, within [run step, factor x run
+        step], halved when a rebuild finds it above critical); ``"list"``, every contact
+        that can form before the next Verlet-list rebuild, re-chosen at every rebuild and
+        at most factor x the run's step, as the run's automatic step
+        (:class:`erodem.engine.AutoTimestep`).
     settling_gravity_factor : float
         Settling starts under this x g (>= 1; 1 = plain gravity), then gravity is
         brought back to g in ``unloading_stages`` geometric stages, each cycled to
