@@ -63,14 +63,23 @@ def grain_field(doc: str, *, unit: str, dtype=np.float64, shape: tuple = (), fil
     return field(metadata={GRAIN_FIELD: spec}, kw_only=True)
 
 
+#: class -> its per-grain fields (:meth:`GrainArrays.grain_fields`); a dataclass's fields are
+#: fixed once the class is made
+_GRAIN_FIELDS: dict[type, tuple] = {}
+
+
 class GrainArrays:
     """Base of dataclasses of per-grain arrays (fields made with :func:`grain_field`)."""
 
     @classmethod
     def grain_fields(cls) -> tuple[tuple[str, GrainFieldSpec], ...]:
-        """(name, spec) of every per-grain field, in declaration order."""
-        return tuple((f.name, f.metadata[GRAIN_FIELD]) for f in dataclasses.fields(cls)
-                     if GRAIN_FIELD in f.metadata)
+        """(name, spec) of every per-grain field, in declaration order (found once per class:
+        ``n`` asks for them several times an exchange)."""
+        found = _GRAIN_FIELDS.get(cls)
+        if found is None:
+            found = _GRAIN_FIELDS[cls] = tuple((f.name, f.metadata[GRAIN_FIELD]) for f in dataclasses.fields(cls)
+                                               if GRAIN_FIELD in f.metadata)
+        return found
 
     @property
     def n(self) -> int:

@@ -18,11 +18,20 @@ from erodem.specimen import (
 from erodem.specimen import measure
 from erodem.specimen.io import load_specimen, read_grain_csv, save_specimen, write_grain_csv
 
-#: issue 3: porosity within +-0.02 of the target after settling
+#: a re-settled packing keeps its porosity within this (issue 3's +-0.02)
 POROSITY_TOL = 0.02
-#: a target this grading reaches in this container without locked-in stress (measured
-#: porosity of the default protocol about 0.42, docs/specimen.md)
+#: the target that sets the grain count, V_solid = (1 - n0) A H (the settled preparation
+#: settles to the porosity gravity deposition gives, not to n0)
 SMALL_TARGET_POROSITY = 0.42
+#: the settled porosity of this specimen over seeds 3-6 at the default damping 0.7
+#: (benchmarks/RESULTS.md, "The packing's local damping as a lever": 0.4235, 0.4528, 0.4754,
+#: 0.4417): mean and standard deviation. 250 grains, 5 coarse diameters across: the seed
+#: scatter (0.022) is wider than issue 3's +-0.02, which this test once held at seed 3 alone
+#: (0.4235; seeds 4 and 5 miss it). The +-0.02 target is held where the preparation controls
+#: the porosity: the layered one (tests/verification/test_layered_preparation.py)
+SETTLED_POROSITY_MEAN, SETTLED_POROSITY_SD = 0.448, 0.022
+#: the band asserted: the seeds' mean +- this many standard deviations
+SETTLED_POROSITY_SDS = 3.0
 #: settling budget per stage: the gravity stages of this specimen take 0.5M-1.75M steps in
 #: all to reach the criterion (seeds 3-8, measured 2026-12-20, docs/specimen.md "Stage-end
 #: rule"); 200k a stage left four of six seeds unconverged, and seed 3 (this file's) met
@@ -47,9 +56,9 @@ def small():
     return generate(_small_spec(), dem=DemSettings())
 
 
-def test_porosity_within_tolerance_of_target(small):
+def test_porosity_within_the_seed_scatter_of_the_settled_porosity(small):
     r = small.report
-    assert r.porosity == pytest.approx(SMALL_TARGET_POROSITY, abs=POROSITY_TOL)
+    assert r.porosity == pytest.approx(SETTLED_POROSITY_MEAN, abs=SETTLED_POROSITY_SDS * SETTLED_POROSITY_SD)
     # the reported porosity is 1 - V_solid / (pi R^2 H_sample), H_sample = max(z + r)
     s = small.state
     h = measure.sample_height(s.x, s.radius)
