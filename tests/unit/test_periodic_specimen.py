@@ -20,7 +20,9 @@ GRADING = Grading([Fraction.single(2e-3, 0.8, "coarse"), Fraction.single(1e-3, 0
 #: issue 3: porosity within +-0.02 of the target after settling
 POROSITY_TOL = 0.02
 #: the 2 + 1 mm 4:1 grading packs to n ~ 0.39 stress-free in the 10 mm cell (measured 0.393
-#: with seed 3: no wall loosens it, against 0.42 in the 10 mm cylinder)
+#: with seed 3: no wall loosens it, against 0.42 in the 10 mm cylinder). Held on more than its
+#: seed: this test's specimen on seeds 3-7 packs to 0.393, 0.417, 0.384, 0.380, 0.391 (ratios
+#: 1.4e-3 to 4.0e-3 where the budget ends it, against PERIODIC_RATIO_BOUND; measured 2026-12-23)
 PERIODIC_TARGET_POROSITY = 0.40
 #: points per axis of the direct (grid) count of the solid in a slab: a cell of 10 mm / 100
 #: = 0.1 mm against grains of 0.5-1 mm radius counts the solid to ~1e-3 of the slab volume
