@@ -78,12 +78,21 @@ SCALING_SPECIMEN = "test-model-confined"
 #: part (b), the experiment: its specimen (grading as ranges, n 0.23, layered) in a periodic
 #: element 30 x 30 x 60 mm under the physical ramp i = 0.1, 0.2, ..., the example as it is
 EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
+#: part (c) on the experiment's specimen (the experiment's packing, not packed again): the
+#: seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x the physical ramp's
+#: Terzaghi 1.27 / 10 ... and 4 x Terzaghi), variant -> its [loading]. The physical ramp with
+#: twice the hold is chosen once the experiment's run has read its failure: it runs to the step
+#: past it, at 0.2 s a step
+EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1},
+                                        "duration": 0.5}}
 #: the experiment's failure (the seed's laboratory column: a sudden sand boil, the piezometers
 #: dropping, the outflow leaving Darcy's line) and the seed model's critical gradient, which
 #: it read at 10x the physical gradients (SEED_GRADIENT_FACTOR)
 EXPERIMENT_FAILURE_GRADIENT = 0.38
 SEED_MODEL_GRADIENT = 4.0
 SEED_GRADIENT_FACTOR = 10.0
+#: every variant, in the order a plain call runs them
+VARIANTS = list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)
 FIGURES = ROOT / "docs" / "figures" / "soil-element"
 #: what the report keeps of a run whose folder it has (its specimen line and its section),
 #: committed, so a report written in a checkout without the finished run's folder (runs/ is
@@ -131,10 +140,21 @@ def prototype_doc(diameter: float, height: float, porosity: float, cell: float, 
 
 
 def write_scenarios(duration: float) -> dict[str, Path]:
+    import tomllib
+
     from erodem.config.toml import dumps
 
     SCENARIOS.mkdir(parents=True, exist_ok=True)
     paths = {}
+    for name, loading in EXPERIMENT_SCALED.items():
+        path = SCENARIOS / f"{name}.toml"
+        if not path.exists():
+            doc = tomllib.loads(EXPERIMENT["experiment"].read_text())
+            doc["name"] = doc["name"].split(", physical ramp")[0] + ", the seed's ramp x 10: i = 1, 2, ... 0.1 s each"
+            doc["loading"] = loading
+            path.write_text("# issue 23 (c): written by benchmarks/soil_element.py; run it there. The experiment's\n"
+                            "# specimen under the seed's ramp x 10.\n" + dumps(doc))
+        paths[name] = path
     for name, sizes in PROTOTYPE.items():
         path = SCENARIOS / f"{name}.toml"
         if not path.exists():
@@ -150,9 +170,11 @@ def write_scenarios(duration: float) -> dict[str, Path]:
     return paths
 
 
-def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None) -> dict | None:
+def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None, *,
+                pack: bool = True) -> dict | None:
     """Pack (once, under ``specimen_key``, default the variant's name) and run, or resume,
-    one variant; its summary, or None if it stopped."""
+    one variant; its summary, or None if it stopped. With ``pack=False`` a variant whose
+    specimen is not packed yet waits for it (another variant packs it)."""
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
     from erodem.simulation.build import obtain_specimen
@@ -165,6 +187,9 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None)
         return json.loads(summary.read_text())
     scenario = load_scenario(scenario_path)
     packed = RUNS / "specimens" / (specimen_key or name)
+    if not (packed / "specimen.h5").exists() and not pack:
+        print(f"{name}: waits for the {specimen_key} specimen (packed by its own variant)", flush=True)
+        return None
     if not (packed / "specimen.h5").exists():
         packed.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
@@ -295,7 +320,7 @@ def write_extracts() -> list[Path]:
 
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
-    for name in list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT):
+    for name in VARIANTS:
         summary = RUNS / name / "summary.json"
         if not summary.exists() or json.loads(summary.read_text()).get("status") != "completed":
             continue
@@ -491,8 +516,7 @@ def scaling_section() -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+",
-                    choices=sorted(PERIODIC) + sorted(PROTOTYPE) + sorted(SCALING) + sorted(EXPERIMENT),
+    ap.add_argument("--only", nargs="+", choices=sorted(VARIANTS),
                     help="variants (default: all)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--report", action="store_true",
@@ -513,8 +537,11 @@ def main(argv=None) -> int:
 
         numba.set_num_threads(args.threads)
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
-        for name in args.only or list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT):
-            run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
+        for name in args.only or VARIANTS:
+            if name in EXPERIMENT_SCALED:
+                run_variant(name, paths[name], "experiment", pack=False)
+            else:
+                run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
     if args.extract:
         for path in write_extracts():
             print(f"wrote {path}")
