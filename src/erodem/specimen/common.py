@@ -73,10 +73,19 @@ TYPICAL_PACKING_STEPS = 610_000
 #: steps the confined preparation typically takes (growth, relax, confined and final
 #: stages), measured with the test model (28,200: 25,200 of them growth) and rounded up
 TYPICAL_CONFINED_STEPS = 40_000
-#: steps the layered preparation typically takes (layers, settling, final), measured on the
-#: layered test specimen of tests/verification/test_layered_preparation.py (3 layers: 342k
-#: steps of layers, 200k + 200k of settling and final to their budgets) and rounded up
-TYPICAL_LAYERED_STEPS = 750_000
+#: steps the layered preparation typically takes per layer (placement, growth or piston, hold):
+#: measured on the experiment's element (examples/experiment-element.toml, 6 layers in
+#: 1,393,800 steps, 2026-12-23); the layered test specimen of
+#: tests/verification/test_layered_preparation.py took 114k a layer (3 layers in 342k)
+TYPICAL_LAYER_STEPS = 230_000
+#: after the last layer, the settling under the submerged weight and the final cycles take this
+#: many of ``max_steps`` (each stage's budget): both ran to their budgets on that test specimen
+#: (200k + 200k), and on an element of 10 mm grains neither can end by a stall (the window, 20
+#: gravity times of the largest grain, 4.0M steps on the experiment's element, exceeds the
+#: default budget of 2M)
+TYPICAL_LAYERED_SETTLING_BUDGETS = 2
+#: the layered preparation's typical steps at the default 4 layers and 2M-step budgets
+TYPICAL_LAYERED_STEPS = 4 * TYPICAL_LAYER_STEPS + TYPICAL_LAYERED_SETTLING_BUDGETS * 2_000_000
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
 #: a grain that waits for its own growth (a layer's fines while its skeleton grows) and is
@@ -127,7 +136,9 @@ class Estimate:
     available_bytes : int
         Memory available on this machine [B].
     packing_time_s : float
-        Rough packing wall time [s] (``TYPICAL_PACKING_STEPS`` x N / throughput).
+        Rough packing wall time [s]: the preparation's typical steps (``TYPICAL_PACKING_STEPS``,
+        ``TYPICAL_CONFINED_STEPS``, or ``TYPICAL_LAYER_STEPS`` a layer and
+        ``TYPICAL_LAYERED_SETTLING_BUDGETS`` x ``max_steps``) x N / throughput.
     threads : int
     """
 
@@ -176,7 +187,9 @@ def estimate(spec: SampleSpec, *, threads: int | None = None) -> Estimate:
                  + threads * THREAD_BUFFER_BYTES_PER_GRAIN + PAIRS_PER_GRAIN * BYTES_PER_PAIR)
     memory = int(MEMORY_SAFETY_FACTOR * per_grain * n)
     steps = {"confined": TYPICAL_CONFINED_STEPS,
-             "layered": TYPICAL_LAYERED_STEPS}.get(spec.preparation, TYPICAL_PACKING_STEPS)
+             "layered": (spec.layered.layers * TYPICAL_LAYER_STEPS
+                         + TYPICAL_LAYERED_SETTLING_BUDGETS * spec.packing.max_steps),
+             }.get(spec.preparation, TYPICAL_PACKING_STEPS)
     seconds = steps * n / (THROUGHPUT_PER_THREAD * threads)
     return Estimate(counts, memory, available_memory_bytes(), seconds, threads)
 

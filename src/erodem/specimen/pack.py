@@ -24,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from erodem.interrupts import INTERRUPTS
 from erodem.specimen.common import (  # noqa: F401  (re-exported: the names pack.py had)
     BYTES_PER_PAIR,
     DEPOSITION_FALL_TIMES,
@@ -40,6 +41,8 @@ from erodem.specimen.common import (  # noqa: F401  (re-exported: the names pack
     THREAD_BUFFER_BYTES_PER_GRAIN,
     THROUGHPUT_PER_THREAD,
     TYPICAL_CONFINED_STEPS,
+    TYPICAL_LAYER_STEPS,
+    TYPICAL_LAYERED_SETTLING_BUDGETS,
     TYPICAL_LAYERED_STEPS,
     TYPICAL_PACKING_STEPS,
     UNLOADING_STEPS_SHARE,
@@ -62,7 +65,6 @@ from erodem.specimen.common import (  # noqa: F401  (re-exported: the names pack
 from erodem.specimen.confined import generate_confined
 from erodem.specimen.grading import SpecimenError
 from erodem.specimen.layered import generate_layered
-from erodem.interrupts import INTERRUPTS
 from erodem.specimen.resume import PackingCheckpoint
 from erodem.specimen.settled import generate_settled
 from erodem.specimen.settling import (  # noqa: F401  (re-exported)
