@@ -356,7 +356,9 @@ def write_report(reading: str = "") -> Path:
          "(7.5 / 0.75 mm, 4:1 by mass, target n 0.35, settled, pressure-gradient force on) under the "
          "seed's ramp (i = 1, 2, ..., 0.1 s each), in the Ø 20 mm tube of the seed-reproduction study "
          "and in periodic cells of the tube's cross-section and of twice its width. Only the container "
-         "and the fluid cell size (5 mm -> 4.43 mm, to divide the width) differ from the tube's scenario."),
+         "and the fluid cell size (5 mm -> 4.43 mm, to divide the width) differ from the tube's scenario. "
+         "Item 2: the same scenario in the prototype's Ø 40 x 80 mm tube (5.33 coarse diameters wide; "
+         "the prototype's target porosity, fluid cells and headroom)."),
         "",
     ]
     if reading:
