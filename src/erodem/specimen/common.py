@@ -41,7 +41,12 @@ from erodem.specimen.settling import (
     StageRecord,
     StageRunner,
 )
-from erodem.specimen.spec import DemSettings, SampleSpec
+from erodem.specimen.spec import (
+    DemSettings,
+    LayeredParameters,
+    PackingParameters,
+    SampleSpec,
+)
 from erodem.state import ParticleState
 from erodem.units import GRAVITY_M_S2, WATER_DENSITY_KG_M3
 
@@ -84,8 +89,9 @@ TYPICAL_LAYER_STEPS = 230_000
 #: gravity times of the largest grain, 4.0M steps on the experiment's element, exceeds the
 #: default budget of 2M)
 TYPICAL_LAYERED_SETTLING_BUDGETS = 2
-#: the layered preparation's typical steps at the default 4 layers and 2M-step budgets
-TYPICAL_LAYERED_STEPS = 4 * TYPICAL_LAYER_STEPS + TYPICAL_LAYERED_SETTLING_BUDGETS * 2_000_000
+#: the layered preparation's typical steps at the default layers and budgets
+TYPICAL_LAYERED_STEPS = (LayeredParameters().layers * TYPICAL_LAYER_STEPS
+                         + TYPICAL_LAYERED_SETTLING_BUDGETS * PackingParameters().max_steps)
 #: steps between overlap checks during one growth stage
 STAGE_CHECK_STEPS = 100
 #: a grain that waits for its own growth (a layer's fines while its skeleton grows) and is
