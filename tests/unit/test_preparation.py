@@ -197,3 +197,22 @@ def test_plateau_window_is_a_physical_time_of_the_largest_grain():
     # a longer plateau_steps wins; gravity off keeps plateau_steps
     assert plateau_window(10**7, dt, d, 1.0) == 10**7
     assert plateau_window(50_000, dt, d, 0.0) == 50_000
+
+
+def test_plateau_window_is_capped_at_half_the_settling_budget():
+    """A window longer than the stage's budget could never end it: the gravity-time window
+    is capped at half of max_steps (the experiment's element: 10 mm grains under g' at a
+    2e-7 s step, 4.0M steps of window against a 2M budget), never below plateau_steps."""
+    import math
+
+    from erodem.specimen.settling import PLATEAU_GRAVITY_TIMES, plateau_window
+
+    d, dt, f = 10e-3, 2e-7, 0.6226
+    uncapped = plateau_window(50_000, dt, d, f)
+    assert uncapped == math.ceil(PLATEAU_GRAVITY_TIMES * math.sqrt(d / (f * 9.81)) / dt)
+    assert 4.0e6 < uncapped < 4.1e6
+    assert plateau_window(50_000, dt, d, f, budget=2_000_000) == 1_000_000
+    # a window inside half the budget is left as it is (the settled test model's stages)
+    assert plateau_window(50_000, 1e-6, 7.5e-3, 1.0, budget=2_000_000) == plateau_window(50_000, 1e-6, 7.5e-3, 1.0)
+    # plateau_steps is the floor, however small the budget
+    assert plateau_window(50_000, dt, d, f, budget=20_000) == 50_000

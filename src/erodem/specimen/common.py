@@ -801,7 +801,8 @@ def _report(engine, spec, growth_steps, wall, scale, packing_dt, lid_removed, co
     if not converged:
         why = {"plateau": (f"the ratio made no new low of {PLATEAU_GAIN} x in the stall window "
                            f"(the longer of sample.packing.plateau_steps = {spec.packing.plateau_steps} "
-                           f"steps and {PLATEAU_GRAVITY_TIMES:g} gravity times of the largest grain)"),
+                           f"steps and {PLATEAU_GRAVITY_TIMES:g} gravity times of the largest grain, "
+                           f"at most half of sample.packing.max_steps)"),
                "budget": f"stopped after sample.packing.max_steps = {spec.packing.max_steps}"}
         note = (f"{why.get(ended, why['budget'])}: "
                 f"unbalanced-force ratio ({spec.packing.unbalanced_force_measure}) "

@@ -308,7 +308,8 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
     else:
         _set_lid(engine, top + LID_CLEARANCE_DIAMETERS * d_max)
     runner.choose_timestep()
-    runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True, check_overlap=True)
+    runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True, check_overlap=True,
+                  capped_window=True)
     packing_dt = engine.dt
     # 4. at rest at the run's step
     runner.use_run_timestep()
@@ -317,7 +318,7 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
     state.v[:] = 0.0
     state.omega[:] = 0.0
     converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True,
-                              gravity_factor=factor, check_overlap=True)
+                              gravity_factor=factor, check_overlap=True, capped_window=True)
     # 5. at rest as the run loads it: held undamped at i = 0 (the submerged weight) for
     #    REST_HOLD_S, again (velocities zeroed) while a coarse grain slips off a marginal
     #    seat (the mean criterion passes them, the packing's damping holds them); a specimen
@@ -332,7 +333,7 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
             state.v[:] = 0.0
             state.omega[:] = 0.0
             converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True,
-                                      gravity_factor=factor, check_overlap=True)
+                                      gravity_factor=factor, check_overlap=True, capped_window=True)
         else:
             rest_note = (f"held undamped {REST_HOLD_ROUNDS} x {REST_HOLD_S:g} s at i = 0, the last time a "
                          f"coarse grain moved at {fastest * 1e3:.2g} mm/s (bound {REST_COARSE_SPEED * 1e3:g}) "

@@ -178,7 +178,8 @@ class StageRunner:
     @journaled
     def settle(self, stage: str, *, limit: int, minimum: int = 0, gravity_factor: float = 1.0,
                tol: float | None = None, check_overlap: bool | None = None,
-               plateau: bool = False, overlap_bound: float | None = None) -> bool:
+               plateau: bool = False, overlap_bound: float | None = None,
+               capped_window: bool = False) -> bool:
         """Cycle until equilibrium (after at least ``minimum`` steps); False at ``limit``.
 
         Equilibrium: the unbalanced-force ratio (``unbalanced_force_measure``) below
@@ -187,7 +188,9 @@ class StageRunner:
         ``max_overlap_ratio``). With
         ``plateau`` the stage also ends (returning False) once the ratio has not
         reached a new low of ``PLATEAU_GAIN`` x the previous one for
-        :func:`plateau_window` steps (:func:`ratio_plateaued`).
+        :func:`plateau_window` steps (:func:`ratio_plateaued`); ``capped_window``: that
+        window at most half of ``max_steps`` (the layered preparation's rests, whose
+        20-gravity-time window can outlast the budget).
         """
         e, pk = self.engine, self.pk
         self.gravity_factor = gravity_factor
@@ -196,10 +199,12 @@ class StageRunner:
             check_overlap = gravity_factor == 1.0
         history: list[tuple[int, float]] = []
         window = plateau_window(pk.plateau_steps, e.dt, 2.0 * float(e.state.radius.max()),
-                                gravity_factor) if plateau else 0
+                                gravity_factor, budget=pk.max_steps if capped_window else None) if plateau else 0
         resumed = self.journal.resume_loop()
         if resumed is not None:  # a resumed packing: the loop goes on where it was saved
             start, history, window = self.resumed_start(resumed["start"]), resumed["history"], resumed["window"]
+            if plateau and capped_window:  # saved before the window was capped
+                window = min(int(window), max(int(pk.plateau_steps), int(pk.max_steps) // 2))
         ended = "budget"
         while e.steps - start[0] < limit:
             self.run(pk.check_interval)
@@ -276,21 +281,33 @@ PLATEAU_GAIN = 0.9
 PLATEAU_GRAVITY_TIMES = 20.0
 
 
-def plateau_window(steps: int, dt: float, largest_diameter: float, gravity_factor: float) -> int:
+def plateau_window(steps: int, dt: float, largest_diameter: float, gravity_factor: float,
+                   budget: int | None = None) -> int:
     """Steps without a new low after which a stage stalls: ``steps`` (``plateau_steps``), or
-    ``PLATEAU_GRAVITY_TIMES`` gravity times of the largest grain if longer.
+    ``PLATEAU_GRAVITY_TIMES`` gravity times of the largest grain if longer, but no longer
+    than half of ``budget`` (``max_steps``, the settling budget a stage), when given.
 
     The gravity time sqrt(d / (f g)) [s] is the time scale of the rearrangements that bring a
     bed to rest (a grain rolling off a seat one diameter across under f x g), so the window is
     a physical time, not a step count: the step of a stage moves with the grains' stiffness
     and size (the final stage runs at the run's step, a fraction of the packing step).
     ``gravity_factor`` 0 (gravity off): ``steps``.
+
+    The cap: a window longer than the stage's budget can never end it, and a stage that has
+    made no new low for half its budget is read as stalled (the experiment's element,
+    10 mm grains at a 2e-7 s step, has a 20-gravity-time window of 4.0M steps against a 2M
+    budget: its settling under g' sat at a ratio of 8.4e-3, held there by loose fines raining
+    through a skeleton at rest, with no way to end but the budget; docs/specimen.md,
+    "Stage log and the stage-end rule").
     """
     g = gravity_factor * float(np.linalg.norm(GRAVITY_M_S2))
     if g <= 0.0 or dt <= 0.0 or largest_diameter <= 0.0:
         return int(steps)
     gravity_time = math.sqrt(largest_diameter / g)
-    return max(int(steps), int(math.ceil(PLATEAU_GRAVITY_TIMES * gravity_time / dt)))
+    window = int(math.ceil(PLATEAU_GRAVITY_TIMES * gravity_time / dt))
+    if budget is not None:
+        window = min(window, int(budget) // 2)
+    return max(int(steps), window)
 
 
 def ratio_plateaued(history: list[tuple[int, float]], window: int) -> bool:
