@@ -220,3 +220,25 @@ def test_a_ramp_run_reports_only_the_steps_it_applied(tmp_path):
     series = read_series(tmp_path / "timeseries.csv")
     assert series["gradient"][-1] == 2.0
     assert [st["gradient"] for st in summary["stages"]] == [1.0, 2.0]
+
+
+def test_a_ramp_ends_at_its_failure_with_stop_after_failure(tmp_path):
+    """loading.stop_after_failure = 0: the loose lattice under i = 3, 6, 9, 12 stops at the end
+    of the step whose skeleton the summary finds deforming; the series ends there (no row of
+    the next step), the summary says why, and the steps it reports are those run."""
+    sc, text = _scenario()
+    period = DURATION / 4
+    text = text.replace('gradient = { kind = "constant", value = 3.0 }',
+                        f'gradient = {{ kind = "steps", start = 3.0, step = 3.0, period = {period} }}').replace(
+        f"duration = {DURATION}", f"duration = {DURATION}\nstop_after_failure = 0")
+    assert "stop_after_failure = 0" in text
+    summary = Simulation(parse_scenario_text(text), tmp_path, scenario_text=text,
+                         specimen=_lattice_specimen()).run(progress=False)
+    failed = summary["skeleton_deformation"]["first_with"]
+    assert failed is not None, summary["conclusion"]  # the lattice gives way by i = 12
+    stages = [st["gradient"] for st in summary["stages"]]
+    assert stages[-1] == failed and stages == [3.0 * (k + 1) for k in range(len(stages))]
+    assert summary["status"] == "completed"
+    assert summary["simulated_time_s"] == pytest.approx(len(stages) * period, rel=1e-9)
+    assert summary["stopped_after_failure"].endswith(f"at the end of i = {failed:g} (loading.stop_after_failure = 0)")
+    assert read_series(tmp_path / "timeseries.csv")["gradient"][-1] == failed

@@ -33,8 +33,9 @@ from erodem.simulation.build import (
     warn_if_not_at_rest)
 from erodem.simulation.checkpoint import check_checkpoint, load_checkpoint, save_checkpoint
 from erodem.simulation.errors import RunError, RunFolderError, RunInterrupted
+from erodem.simulation.failure import FailureWatch
 from erodem.simulation.loop import INTERRUPTS, Event, run_exchanges
-from erodem.simulation.outputs import RunOutputs
+from erodem.simulation.outputs import SERIES_FILE, RunOutputs
 from erodem.simulation.rows import COLUMNS, SeriesRows
 from erodem.threads import numba_threads, warn_if_oversubscribed
 
@@ -242,10 +243,24 @@ class Simulation:
                      self.sample_height, model.grid.shape)
         n_total = exchange_count(sc.loading.duration, dt_f)
 
+        watch = None
+        if sc.loading.stop_after_failure is not None:
+            watch = FailureWatch(outputs.run_dir / SERIES_FILE, sc.loading.stop_after_failure)
+
         def write_row():
             row = self.rows.row(model)
             outputs.write_row(row)
             return row
+
+        def failed() -> bool:
+            """After an exchange (its row written): whether the ramp has gone
+            ``loading.stop_after_failure`` steps past its failure; checked where a step ends."""
+            if watch is None or model.last is None:
+                return False
+            applied = model.last.gradient
+            if model.gradient_at(eng.time) != applied:
+                watch.step_ended(applied)
+            return watch.reached is not None
 
         def checkpoint():
             save_checkpoint(ckpt, parts, time=eng.time)
@@ -261,8 +276,10 @@ class Simulation:
                 schedules["series"].advance(0)
             with INTERRUPTS.watching() as interrupts:
                 reached = run_exchanges(model, n_total, events, progress=progress, describe=_describe,
-                                        stop=lambda: interrupts.signum is not None)
+                                        stop=lambda: interrupts.signum is not None or failed())
                 stopped_by = None if reached else interrupts.signum
+            if watch is not None and watch.reached is not None and stopped_by is None:
+                log.info("stopped at t = %.6g s of %g s: %s", eng.time, sc.loading.duration, watch.reached)
             if stopped_by is not None:  # a second signal from here on ends the process at once
                 checkpoint()
                 status = "interrupted"
@@ -279,6 +296,8 @@ class Simulation:
             outputs.close_series()
         wall = _time.perf_counter() - wall0
         fields = self._summary(status, wall, eng.steps - steps0)
+        if watch is not None:
+            fields["stopped_after_failure"] = watch.reached
         if stopped_by is not None:
             fields["interrupted_by"] = _signal_name(stopped_by)
         summary = outputs.finish(fields, self.scenario_text, sc.to_toml())
