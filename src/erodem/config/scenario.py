@@ -275,6 +275,8 @@ class Packing(_Section):
     packing_stiffness_factor: bounded(gt=0.0, le=1.0) = Field(
         DEFAULT_PACKING_STIFFNESS_FACTOR, description="packing stiffness / the run's (1: the run's) [-]")
     stiffening_stages: Count = Field(DEFAULT_STIFFENING_STAGES, description="stages back to the run's stiffness")
+    settling_stiffness_factor: bounded(gt=0.0, le=1.0) = Field(
+        1.0, description="settled preparation: contact stiffness while the settling creeps / the run's [-]")
     unbalanced_force_tol: Positive = Field(DEFAULT_UNBALANCED_FORCE_TOL,
                                            description="equilibrium: unbalanced-force ratio below this [-]")
     unbalanced_force_measure: choice(*UNBALANCED_FORCE_MEASURES) = Field(
@@ -519,6 +521,18 @@ assert tuple(_GRADIENT_KINDS) == GRADIENT_KINDS  # the tags erodem.config.explai
 class Loading(_Section):
     gradient: Gradient
     duration: bounded(gt=0.0, unit="s") = Field(description="simulated time [s]")
+    stop_after_failure: bounded(ge=0, integer=True) | None = Field(
+        None, description="end the ramp this many gradient steps after the first whose skeleton deforms "
+                          "(0: at the end of that step); none: run the whole duration. Only with "
+                          "gradient.kind = \"steps\" (docs/outputs.md, \"Ending a ramp at the failure\")")
+
+    @model_validator(mode="after")
+    def _stop_on_steps(self):
+        if self.stop_after_failure is not None and self.gradient.kind != "steps":
+            raise ValueError(
+                f"stop_after_failure = {self.stop_after_failure}: counts gradient steps, so it needs "
+                f"gradient.kind = \"steps\" (this gradient is {self.gradient.kind!r}); remove it")
+        return self
 
 
 class Output(_Section):
