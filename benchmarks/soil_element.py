@@ -84,7 +84,7 @@ EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
 #: twice the hold is chosen once the experiment's run has read its failure: it runs to the step
 #: past it, at 0.2 s a step
 EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1},
-                                        "duration": 0.5}}
+                                        "duration": 0.5, "stop_after_failure": 1}}
 #: the experiment's failure (the seed's laboratory column: a sudden sand boil, the piezometers
 #: dropping, the outflow leaving Darcy's line) and the seed model's critical gradient, which
 #: it read at 10x the physical gradients (SEED_GRADIENT_FACTOR)
