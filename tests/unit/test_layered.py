@@ -157,3 +157,22 @@ def test_the_split_leaves_settled_and_confined_bitwise_unchanged(spec):
     digest = [hashlib.sha256(s.state.x.tobytes() + s.state.radius.tobytes()).hexdigest() for s in (a, b)]
     assert digest[0] == digest[1]
     assert a.report.steps == b.report.steps
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_a_stalled_settling_gets_a_short_final_stage(seed):
+    """The layered rests: a settling that ends by its stall rule is followed by final_steps at
+    the run's step (a whole second window would show again what the first showed); one that
+    ends otherwise gets the full final stage, which may stall in its turn. Either way the rule
+    is checked on the stage log."""
+    from erodem.specimen.pack import generate
+
+    spec = SampleSpec(0.010, 0.008, TWO, porosity=0.42, seed=seed, preparation="layered",
+                      layered=LayeredParameters(layers=2), packing=PackingParameters(**SMALL, check_interval=250))
+    stages = generate(spec, dem=DemSettings(), threads=1).report.stages
+    settling = [st for st in stages if st["name"] == "settling"][-1]
+    final = [st for st in stages if st["name"] == "final"][0]
+    if settling["ended"] == "plateau":
+        assert final["steps"] <= SMALL["final_steps"] + 250 and final["ended"] != "plateau"
+    else:
+        assert final["steps"] >= SMALL["final_steps"]

@@ -317,7 +317,12 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
         _set_lid(engine, measure.sample_height(state.x, state.radius))
     state.v[:] = 0.0
     state.omega[:] = 0.0
-    converged = runner.settle("final", limit=pk.max_steps, minimum=pk.final_steps, plateau=True,
+    # a settling that stalled has shown, over a whole stall window, that more cycling does not
+    # bring it to rest (the experiment's element: fines raining through a skeleton at rest):
+    # its final stage is final_steps at the run's step, not another window
+    stalled = runner.stages[-1].name == "settling" and runner.stages[-1].ended == "plateau"
+    converged = runner.settle("final", limit=pk.final_steps if stalled else pk.max_steps,
+                              minimum=pk.final_steps, plateau=not stalled,
                               gravity_factor=factor, check_overlap=True, capped_window=True)
     # 5. at rest as the run loads it: held undamped at i = 0 (the submerged weight) for
     #    REST_HOLD_S, again (velocities zeroed) while a coarse grain slips off a marginal
