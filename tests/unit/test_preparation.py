@@ -2,7 +2,6 @@
 its targets, the scenario keys' validation, the lid key honoured by the run, and the
 pieces (mean stress, fines share, plateau test) against hand-computed numbers."""
 
-import dataclasses
 import math
 
 import numpy as np

@@ -30,10 +30,10 @@ class FailureWatch:
     but the series file, so a resumed run needs nothing restored.
     """
 
-    def __init__(self, path: str | Path, steps_after: int, thresholds: StageThresholds = StageThresholds()):
+    def __init__(self, path: str | Path, steps_after: int, thresholds: StageThresholds | None = None):
         self.path = Path(path)
         self.steps_after = int(steps_after)
-        self.thresholds = thresholds
+        self.thresholds = thresholds if thresholds is not None else StageThresholds()
         self.reached: str | None = None
 
     def step_ended(self, completed: float) -> None:
