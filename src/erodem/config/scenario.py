@@ -275,8 +275,6 @@ class Packing(_Section):
     packing_stiffness_factor: bounded(gt=0.0, le=1.0) = Field(
         DEFAULT_PACKING_STIFFNESS_FACTOR, description="packing stiffness / the run's (1: the run's) [-]")
     stiffening_stages: Count = Field(DEFAULT_STIFFENING_STAGES, description="stages back to the run's stiffness")
-    settling_stiffness_factor: bounded(gt=0.0, le=1.0) = Field(
-        1.0, description="settled preparation: contact stiffness while the settling creeps / the run's [-]")
     unbalanced_force_tol: Positive = Field(DEFAULT_UNBALANCED_FORCE_TOL,
                                            description="equilibrium: unbalanced-force ratio below this [-]")
     unbalanced_force_measure: choice(*UNBALANCED_FORCE_MEASURES) = Field(

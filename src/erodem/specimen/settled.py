@@ -177,10 +177,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
             unloading = max(1, int(UNLOADING_STEPS_SHARE * pk.compaction_steps))
             stages = [(pk.settling_gravity_factor, pk.packing_stiffness_factor, pk.compaction_steps),
                       (1.0, pk.packing_stiffness_factor, unloading)]
-            # stiffened to the settling's stiffness (the run's, unless the settling is soft)
-            settling_stiffness = max(pk.packing_stiffness_factor, pk.settling_stiffness_factor)
-            stiffer = [settling_stiffness * f for f in stiffening_factors(
-                pk.packing_stiffness_factor / settling_stiffness, pk.stiffening_stages)]
+            stiffer = stiffening_factors(pk.packing_stiffness_factor, pk.stiffening_stages)
             stages += [(1.0, f, unloading) for f in stiffer]
             for gravity, stiffness, limit in stages:
                 _set_gravity(engine, gravity)
@@ -208,26 +205,12 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
     #    to equilibrium. The raised gravity hurries the slow gravity-driven
     #    rearrangements (a fine between two surfaces rolls about the axis through
     #    its two contacts until it finds a third; its time scale goes as 1/sqrt(g))
-    #    Soft settling (settling_stiffness_factor < 1): the same stages at the softer
-    #    contacts' larger step, their overlaps unchecked, then stiffened back to the
-    #    run's under g, each stiffening stage cycled to equilibrium
     _set_friction(engine, dem.friction, dem.wall_friction)
-    soft = pk.settling_stiffness_factor < 1.0
-    if soft:
-        _set_modulus(engine, model, pk.settling_stiffness_factor)
-        runner.stiffness_factor = pk.settling_stiffness_factor
     factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
     for factor in factors:
         _set_gravity(engine, factor)
         runner.choose_timestep()
-        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True,
-                      check_overlap=False if soft else None)
-    if soft:
-        for stiffness in stiffening_factors(pk.settling_stiffness_factor, pk.stiffening_stages):
-            _set_modulus(engine, model, stiffness)
-            runner.stiffness_factor = stiffness
-            runner.choose_timestep()
-            runner.settle("stiffening", limit=pk.max_steps, gravity_factor=1.0, plateau=True)
+        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True)
     packing_dt = engine.dt
     runner.use_run_timestep()
     if pk.lid_servo:

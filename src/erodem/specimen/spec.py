@@ -199,14 +199,6 @@ _PACKING_DOC = """How the specimen is packed (radius expansion, then settling; d
         of ``compaction_steps``) before the skeleton is released and friction restored.
     stiffening_stages : int
         Stages of the return to the run's stiffness.
-    settling_stiffness_factor : float
-        Settled preparation: contact stiffness (E*) while the sample settles at the run's
-        friction under the raised gravity and back to g / the run's, in (0, 1] (1: the
-        run's, as before the key). Below 1 the compaction stiffens only to it, the
-        settling stages run at its larger step (1/sqrt(factor)), and the stiffness is
-        then brought back to the run's in ``stiffening_stages`` geometric stages, each
-        cycled to equilibrium under g, before the final stage (docs/specimen.md,
-        "Settling stiffness").
     deposition_unbalanced_force_tol : float
         Unbalanced-force ratio that ends the skeleton deposition (it only has to
         come to rest roughly before the fines are placed in its voids).
