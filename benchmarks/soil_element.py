@@ -78,13 +78,19 @@ SCALING_SPECIMEN = "test-model-confined"
 #: part (b), the experiment: its specimen (grading as ranges, n 0.23, layered) in a periodic
 #: element 30 x 30 x 60 mm under the physical ramp i = 0.1, 0.2, ..., the example as it is
 EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
-#: part (c) on the experiment's specimen (the experiment's packing, not packed again): the
-#: seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x the physical ramp's
-#: Terzaghi 1.27 / 10 ... and 4 x Terzaghi), variant -> its [loading]. The physical ramp with
-#: twice the hold is chosen once the experiment's run has read its failure: it runs to the step
-#: past it, at 0.2 s a step
+#: part (c) on the experiment's specimen (the experiment's packing, not packed again), variant
+#: -> its [loading]: the seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x
+#: the physical ramp's Terzaghi 1.27 / 10 ... and 4 x Terzaghi), and the physical ramp with
+#: twice the hold (0.2 s a step, to the experiment's Terzaghi 1.3). Both stop one step past
+#: their failure (loading.stop_after_failure), so the doubled hold costs twice the physical
+#: ramp's steps up to its failure, not 2.6 s
 EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1},
-                                        "duration": 0.5, "stop_after_failure": 1}}
+                                        "duration": 0.5, "stop_after_failure": 1},
+                     "experiment-hold2": {"gradient": {"kind": "steps", "start": 0.1, "step": 0.1, "period": 0.2},
+                                          "duration": 2.6, "stop_after_failure": 1}}
+#: what each scaled variant's name says after the experiment's
+SCALED_NAMES = {"experiment-x10": "the seed's ramp x 10: i = 1, 2, ... 0.1 s each",
+                "experiment-hold2": "the physical ramp with twice the hold: i = 0.1, 0.2, ... 0.2 s each"}
 #: the experiment's failure (the seed's laboratory column: a sudden sand boil, the piezometers
 #: dropping, the outflow leaving Darcy's line) and the seed model's critical gradient, which
 #: it read at 10x the physical gradients (SEED_GRADIENT_FACTOR)
@@ -150,10 +156,10 @@ def write_scenarios(duration: float) -> dict[str, Path]:
         path = SCENARIOS / f"{name}.toml"
         if not path.exists():
             doc = tomllib.loads(EXPERIMENT["experiment"].read_text())
-            doc["name"] = doc["name"].split(", physical ramp")[0] + ", the seed's ramp x 10: i = 1, 2, ... 0.1 s each"
+            doc["name"] = doc["name"].split(", physical ramp")[0] + ", " + SCALED_NAMES[name]
             doc["loading"] = loading
             path.write_text("# issue 23 (c): written by benchmarks/soil_element.py; run it there. The experiment's\n"
-                            "# specimen under the seed's ramp x 10.\n" + dumps(doc))
+                            f"# specimen under {SCALED_NAMES[name].split(':')[0]}.\n" + dumps(doc))
         paths[name] = path
     for name, sizes in PROTOTYPE.items():
         path = SCENARIOS / f"{name}.toml"

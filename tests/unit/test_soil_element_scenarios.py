@@ -44,12 +44,30 @@ def test_the_settled_prototype_is_the_tube_variant_in_the_prototypes_tube(name):
     assert written["sample"]["preparation"] == "settled"
 
 
+#: what each scaled variant changes of the experiment's scenario, and how
+SCALED_CHANGES = {
+    "experiment-x10": {"name", "loading.gradient.start", "loading.gradient.step", "loading.duration"},
+    "experiment-hold2": {"name", "loading.gradient.period", "loading.duration"},
+}
+
+
+def test_every_scaled_variant_is_checked():
+    assert set(SCALED_CHANGES) == set(soil_element.EXPERIMENT_SCALED)
+
+
 @pytest.mark.parametrize("name", sorted(soil_element.EXPERIMENT_SCALED))
 def test_the_scaled_experiment_changes_only_its_ramp(name):
     path = soil_element.SCENARIOS / f"{name}.toml"
     load_scenario(path)  # valid
-    changed = _differing(_doc(soil_element.EXPERIMENT["experiment"]), _doc(path))
+    base = _doc(soil_element.EXPERIMENT["experiment"])
+    changed = _differing(base, _doc(path))
     # the same sample, packing and DEM: it runs on the experiment's specimen
-    assert changed == {"name", "loading.gradient.start", "loading.gradient.step", "loading.duration"}
-    gradient = _doc(path)["loading"]["gradient"]
-    assert gradient["start"] == pytest.approx(soil_element.SEED_GRADIENT_FACTOR * 0.1)
+    assert changed == SCALED_CHANGES[name]
+    loading, physical = _doc(path)["loading"], base["loading"]
+    assert loading["stop_after_failure"] == physical["stop_after_failure"] == 1
+    if name == "experiment-x10":  # every gradient x 10, the same hold
+        assert loading["gradient"]["start"] == pytest.approx(soil_element.SEED_GRADIENT_FACTOR * physical["gradient"]["start"])
+        assert loading["gradient"]["step"] == pytest.approx(soil_element.SEED_GRADIENT_FACTOR * physical["gradient"]["step"])
+    else:  # the same gradients, each held twice as long, to the same last gradient
+        assert loading["gradient"]["period"] == pytest.approx(2 * physical["gradient"]["period"])
+        assert loading["duration"] == pytest.approx(2 * physical["duration"])
