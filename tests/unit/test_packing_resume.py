@@ -87,7 +87,7 @@ def uninterrupted():
 #: holds, a recorded lid stress) just after its first, a middle and its last checkpoint, the
 #: others in the middle
 KILL_POINTS = {"settled-sifted-submerged": ("middle",), "confined-cell": ("middle",),
-               "layered": ("first", "middle", "last"), "layered-growth": ("middle",)}
+               "layered": ("first", "middle", "last"), "layered-growth": ("middle", "second growth")}
 
 
 @pytest.mark.parametrize("name", list(SPECS))
@@ -103,6 +103,12 @@ def test_checkpoints_change_nothing_and_a_killed_packing_resumes_to_the_same_spe
     assert _stages(every) == _stages(reference) and every.report.steps == reference.report.steps
     assert len(saves) >= 3, f"{name}: {len(saves)} checkpoints: the packing is too short to test resuming"
     at = {"first": 1, "middle": len(saves) // 2, "last": len(saves)}
+    # in the second layer's growth: its targets must not come from the layers below as the
+    # replay leaves them (placed, not yet grown; this failed before 2026-12-24)
+    after_first_layer = saves.index("layer 1") if "layer 1" in saves else len(saves)
+    growth = [k for k, op in enumerate(saves) if op == "growth" and k > after_first_layer]
+    if growth:
+        at["second growth"] = growth[0] + 1
     for point in KILL_POINTS[name]:
         path = tmp_path / f"kill-{point}.h5"
         written = []

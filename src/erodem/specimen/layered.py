@@ -277,8 +277,11 @@ def generate_layered(spec: SampleSpec, dem: DemSettings, progress, checkpoint=No
             # fine caught between two growing coarse grains is crushed: the confined
             # preparation's order, for the same reason)
             first = state.n - int(sel.sum())
-            r_target = state.radius.copy()
-            r_target[first:] = r_all[sel]
+            # every grain's final radius, the layers below at theirs: from the drawn radii,
+            # not from the state (on a resumed packing the layers below are not yet grown
+            # when this is replayed, and their placed radii would enter the growth step)
+            r_target = np.concatenate([r_all[layer == k] for k in range(i + 1)])
+            assert r_target.size == state.n
             for phase in growth_phases(r_all[sel]):
                 growing = np.zeros(state.n, dtype=bool)
                 growing[first:] = phase
