@@ -309,6 +309,16 @@ def _stop_runs(c, futures, table, spec, signum, echo) -> None:
         return
     running = [(f, t) for f, t in futures.values() if f.status == "pending" and f.key in processing]
     c.cancel([f for f, t in futures.values() if f.status == "pending" and f.key not in processing])
+    # runs that ended before the request (a small run stops within an exchange of the signal
+    # its worker got directly) and that the sweep's loop had not yet recorded (``futures``
+    # holds only those): their rows now. Without this a sweep whose runs all stopped first
+    # recorded none of them (seen once in CI, 2026-12-24)
+    for f, t in futures.values():
+        if f.status == "finished":
+            row = _row_of(f, t, 0)
+            if row is not None:
+                row.update({k: spec.point(t.point).values.get(k) for k in spec.keys})
+                table.append(row)
     echo(f"erodem sweep: interrupted by {signal.Signals(signum).name}: stopping {len(running)} "
          f"running run(s) at their next exchange")
     try:
@@ -413,6 +423,7 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
                     times.append(float(row["wall_time_s"]))
                 bar.set_postfix_str(f"{t.run_id}: {row['status']}", refresh=False)
                 f.release()
+                del futures[f.key]  # recorded: what is left is what a stop must still record
         except SweepInterrupted as err:  # the runs stop at an exchange; their rows are kept
             _stop_runs(c, futures, table, spec, err.signum, echo)
             raise
