@@ -206,17 +206,23 @@ def test_blow_up_stops_with_diagnosis_and_keeps_outputs(tmp_path):
     assert (tmp_path / "timeseries.csv").read_text().count("\n") >= 2  # header + rows so far
 
 
+def _ramp_run(run_dir, step, period, loading_lines):
+    """The lattice run under i = step, 2 step, ... (``period`` [s] each), its duration line
+    replaced by ``loading_lines``; returns the summary."""
+    _, text = _scenario()
+    text = text.replace('gradient = { kind = "constant", value = 3.0 }',
+                        f'gradient = {{ kind = "steps", start = {step}, step = {step}, period = {period} }}').replace(
+        f"duration = {DURATION}", loading_lines)
+    assert '"steps"' in text and loading_lines in text
+    return Simulation(parse_scenario_text(text), run_dir, scenario_text=text,
+                      specimen=_lattice_specimen()).run(progress=False)
+
+
 def test_a_ramp_run_reports_only_the_steps_it_applied(tmp_path):
     """A ramp of two steps over the whole duration: the last row (at t = duration) carries the
     second step's gradient, not the third's i(duration), and the summary has exactly two steps."""
-    sc, text = _scenario()
     period = DURATION / 4
-    text = text.replace('gradient = { kind = "constant", value = 3.0 }',
-                        f'gradient = {{ kind = "steps", start = 1.0, step = 1.0, period = {period} }}').replace(
-        f"duration = {DURATION}", f"duration = {2 * period}")
-    assert "steps" in text
-    summary = Simulation(parse_scenario_text(text), tmp_path, scenario_text=text,
-                         specimen=_lattice_specimen()).run(progress=False)
+    summary = _ramp_run(tmp_path, 1.0, period, f"duration = {2 * period}")
     series = read_series(tmp_path / "timeseries.csv")
     assert series["gradient"][-1] == 2.0
     assert [st["gradient"] for st in summary["stages"]] == [1.0, 2.0]
@@ -226,14 +232,8 @@ def test_a_ramp_ends_at_its_failure_with_stop_after_failure(tmp_path):
     """loading.stop_after_failure = 0: the loose lattice under i = 3, 6, 9, 12 stops at the end
     of the step whose skeleton the summary finds deforming; the series ends there (no row of
     the next step), the summary says why, and the steps it reports are those run."""
-    sc, text = _scenario()
     period = DURATION / 4
-    text = text.replace('gradient = { kind = "constant", value = 3.0 }',
-                        f'gradient = {{ kind = "steps", start = 3.0, step = 3.0, period = {period} }}').replace(
-        f"duration = {DURATION}", f"duration = {DURATION}\nstop_after_failure = 0")
-    assert "stop_after_failure = 0" in text
-    summary = Simulation(parse_scenario_text(text), tmp_path, scenario_text=text,
-                         specimen=_lattice_specimen()).run(progress=False)
+    summary = _ramp_run(tmp_path, 3.0, period, f"duration = {DURATION}\nstop_after_failure = 0")
     failed = summary["skeleton_deformation"]["first_with"]
     assert failed is not None, summary["conclusion"]  # the lattice gives way by i = 12
     stages = [st["gradient"] for st in summary["stages"]]

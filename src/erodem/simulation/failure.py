@@ -54,6 +54,5 @@ class FailureWatch:
         after = len(gradients) - 1 - gradients.index(failed)
         if after >= self.steps_after:
             self.reached = (f"skeleton-deformation gradient {done.skeleton_deformation.describe()}; "
-                            f"the ramp ended "
-                            f"{self.steps_after} step(s) after it, at the end of i = {completed:g} "
-                            f"(loading.stop_after_failure = {self.steps_after})")
+                            f"the ramp ended {self.steps_after} step(s) after it, at the end of "
+                            f"i = {completed:g} (loading.stop_after_failure = {self.steps_after})")

@@ -23,7 +23,7 @@ from erodem.units import GRAVITY_M_S2
 
 __all__ = ["PLATEAU_GAIN", "PLATEAU_GRAVITY_TIMES", "REST_COARSE_SPEED", "REST_CONTACT_DRIFT",
            "REST_HOLD_ROUNDS", "REST_HOLD_S", "ProgressEvent", "StageRecord", "StageRunner",
-           "plateau_window", "ratio_plateaued"]
+           "capped_plateau_window", "plateau_window", "ratio_plateaued"]
 
 #: issue 22: a specimen is at rest when seepage starts if, held as the run loads it for
 #: this long [s], its coarse grains stay below REST_COARSE_SPEED [m s-1] (0.1 mm/s) and its
@@ -204,7 +204,7 @@ class StageRunner:
         if resumed is not None:  # a resumed packing: the loop goes on where it was saved
             start, history, window = self.resumed_start(resumed["start"]), resumed["history"], resumed["window"]
             if plateau and capped_window:  # saved before the window was capped
-                window = min(int(window), max(int(pk.plateau_steps), int(pk.max_steps) // 2))
+                window = capped_plateau_window(window, pk.plateau_steps, pk.max_steps)
         ended = "budget"
         while e.steps - start[0] < limit:
             self.run(pk.check_interval)
@@ -304,10 +304,15 @@ def plateau_window(steps: int, dt: float, largest_diameter: float, gravity_facto
     if g <= 0.0 or dt <= 0.0 or largest_diameter <= 0.0:
         return int(steps)
     gravity_time = math.sqrt(largest_diameter / g)
-    window = int(math.ceil(PLATEAU_GRAVITY_TIMES * gravity_time / dt))
-    if budget is not None:
-        window = min(window, int(budget) // 2)
-    return max(int(steps), window)
+    window = max(int(steps), int(math.ceil(PLATEAU_GRAVITY_TIMES * gravity_time / dt)))
+    return window if budget is None else capped_plateau_window(window, steps, budget)
+
+
+def capped_plateau_window(window: int, steps: int, budget: int) -> int:
+    """A stall ``window`` [steps] at most half of ``budget`` (``max_steps``), never below
+    ``steps`` (``plateau_steps``): :func:`plateau_window`'s cap, also applied to a window
+    saved uncapped in a packing checkpoint."""
+    return max(int(steps), min(int(window), int(budget) // 2))
 
 
 def ratio_plateaued(history: list[tuple[int, float]], window: int) -> bool:

@@ -315,19 +315,12 @@ def _stop_runs(c, futures, table, spec, signum, echo) -> None:
     # recorded none of them (seen once in CI, 2026-12-24)
     for f, t in futures.values():
         if f.status == "finished":
-            row = _row_of(f, t, 0)
-            if row is not None:
-                row.update({k: spec.point(t.point).values.get(k) for k in spec.keys})
-                table.append(row)
+            _record(f, t, 0, spec, table)
     echo(f"erodem sweep: interrupted by {signal.Signals(signum).name}: stopping {len(running)} "
          f"running run(s) at their next exchange")
     try:
         for f in as_completed([f for f, _ in running], timeout=INTERRUPT_WAIT_S):
-            t = next(t for g, t in running if g.key == f.key)
-            row = _row_of(f, t, 0)
-            if row is not None:
-                row.update({k: spec.point(t.point).values.get(k) for k in spec.keys})
-                table.append(row)
+            _record(f, next(t for g, t in running if g.key == f.key), 0, spec, table)
     except Exception:  # a worker that died with the signal, or the wait ran out
         pass
 
@@ -412,12 +405,11 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
                 futures[f.key] = (f, t)
             for f in as_completed([f for f, _ in futures.values()]):
                 _, t = futures[f.key]
-                row = _row_of(f, t, retries)
+                row, new = _record(f, t, retries, spec, table)
                 if row is None:
                     raise SweepFailed(f"run {t.run_id} was cancelled: the scheduler or the client "
                                       f"was lost; rerun with --resume")
-                row.update({k: spec.point(t.point).values.get(k) for k in spec.keys})
-                if table.append(row):
+                if new:
                     bar.update(1)
                 if row["status"] == STATUS_OK:
                     times.append(float(row["wall_time_s"]))
@@ -433,6 +425,17 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
         # died after it finished is recomputed by Dask and then finds its own file
         packed = sum((out / "specimens" / f"{h}.h5").exists() for h in hashes - cached)
     return packed, dashboard, times
+
+
+def _record(future, task, retries, spec, table) -> tuple[dict | None, bool]:
+    """Write the results row of a finished or erred future (:func:`_row_of`, with its point's
+    swept values) into ``table``: (the row, whether the table lacked it); (None, False) for a
+    cancelled future."""
+    row = _row_of(future, task, retries)
+    if row is None:
+        return None, False
+    row.update({k: spec.point(task.point).values.get(k) for k in spec.keys})
+    return row, table.append(row)
 
 
 def _row_of(future, task, retries) -> dict | None:
