@@ -31,6 +31,7 @@ engine runs and is restored after each :meth:`DEMEngine.run`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numba
@@ -44,7 +45,8 @@ from erodem.domain.walls import WallSet
 from erodem.integrate import bundles, leapfrog
 from erodem.neighbors.multilevel import VerletList
 from erodem.state import GrainArrays, ParticleState, grain_field
-from erodem.threads import numba_threads
+from erodem.threads import PARALLEL_MIN_GRAINS as THREADS_PARALLEL_MIN_GRAINS
+from erodem.threads import ExecutionChooser, numba_threads, prefer_openmp
 from erodem.units import (
     GRAVITY_M_S2,
     VERLET_SKIN_FRACTION,
@@ -57,9 +59,9 @@ DEFAULT_SKIN_FRACTION = VERLET_SKIN_FRACTION
 #: an overlap beyond this fraction of the smaller radius is a blow-up: the
 #: linear model has no meaning there (typical overlaps are < 1 % of r)
 RUNAWAY_OVERLAP_RATIO = 0.5
-#: below this many grains the serial kernels are used: a parallel launch costs
-#: ~10-50 us per pass, more than the work of a few thousand grains
-PARALLEL_MIN_GRAINS = 4000
+#: below this many grains the step is one chunk (the serial kernels) unless the engine is
+#: given another bound (``parallel_min_grains``; erodem.threads)
+PARALLEL_MIN_GRAINS = THREADS_PARALLEL_MIN_GRAINS
 #: largest number of steps handed to one kernel call (bounds the latency of
 #: progress reporting; the loop returns earlier when a rebuild is due)
 MAX_STEPS_PER_CALL = 10_000
@@ -247,6 +249,19 @@ class DEMEngine:
         infinity checks (:data:`erodem._jit.FASTMATH_FLAGS`): faster (benchmarks/RESULTS.md,
         "Speed levers"), the same physics, other round-off; default False, the exact
         kernels, bitwise equal to earlier versions. Settable between runs.
+    parallel_min_grains : int
+        From this many grains, with more than one Numba thread, the step's work is split in
+        one chunk per thread; below it the step is one chunk, whose results do not depend on
+        the thread count. Default :data:`PARALLEL_MIN_GRAINS` (a packing);
+        a seepage run passes :data:`erodem.threads.RUN_PARALLEL_MIN_GRAINS`. Settable between
+        runs.
+    execution : "auto", "parallel" or "serial"
+        How a step of several chunks runs them: "auto" (default) whichever is faster as the
+        run goes (:class:`erodem.threads.ExecutionChooser`), or pinned. The bits are the same
+        in every mode. Settable between runs.
+
+    Building an engine puts Numba's OpenMP threading layer first, unless the user chose one
+    or a layer is already running (:func:`erodem.threads.prefer_openmp`).
     """
 
     f_ext = _GrainArray()
@@ -275,7 +290,9 @@ class DEMEngine:
         force_timestep: bool = False,
         runaway_overlap_ratio: float = RUNAWAY_OVERLAP_RATIO,
         fast_math: bool = False,
+        parallel_min_grains: int = PARALLEL_MIN_GRAINS,
     ):
+        prefer_openmp()
         self.state = state
         self.walls = walls if walls is not None else WallSet()
         #: the periodic cell (None: bounded by the walls only) and the kernels' period and
@@ -296,6 +313,12 @@ class DEMEngine:
         if threads is not None and not 1 <= int(threads) <= numba.config.NUMBA_NUM_THREADS:
             raise ValueError(f"threads = {threads!r}; allowed range is 1..{numba.config.NUMBA_NUM_THREADS}")
         self.threads = None if threads is None else int(threads)
+        if not int(parallel_min_grains) >= 1:
+            raise ValueError(f"parallel_min_grains = {parallel_min_grains!r}; must be >= 1")
+        #: from this many grains, with more than one Numba thread, the step launches its
+        #: parallel kernels (below it the serial twins: the same results on any thread count)
+        self.parallel_min_grains = int(parallel_min_grains)
+        self.execution = "auto"
         self.force_timestep = bool(force_timestep)
         if not runaway_overlap_ratio > 0:
             raise ValueError(f"runaway_overlap_ratio = {runaway_overlap_ratio!r}; must be > 0")
@@ -439,13 +462,37 @@ class DEMEngine:
                 self.rebuild()
                 nsteps = done + (nsteps - done) * self._assess_timestep()
 
+    @property
+    def execution(self) -> str:
+        """How a step of several chunks runs them: "auto", "parallel" or "serial"."""
+        return self._execution
+
+    @execution.setter
+    def execution(self, value: str) -> None:
+        modes = {"auto": None, "parallel": True, "serial": False}
+        if value not in modes:
+            raise ValueError(f"execution = {value!r}; allowed: {sorted(modes)}")
+        self._execution = value
+        self.chooser = ExecutionChooser(modes[value])
+
+    @property
+    def chunks(self) -> int:
+        """How many chunks the step's work is split in: one per Numba thread from
+        ``parallel_min_grains`` grains, else one."""
+        threads = numba.get_num_threads()
+        return threads if threads > 1 and self.state.n >= self.parallel_min_grains else 1
+
+    def runs_parallel(self) -> bool:
+        """Whether the next kernel call runs its chunks on parallel threads."""
+        return self.chunks > 1 and self.chooser.parallel()
+
     def _advance(self, nsteps: int) -> int:
         s, nb, g = self.state, self.neighbors, self.grains
         pp, pn, pf, pa = self.walls.plane_arrays()
         cc, cr, cf, ca = self.walls.cylinder_arrays()
         self._status[:] = 0
-        parallel = s.n >= PARALLEL_MIN_GRAINS and numba.get_num_threads() > 1
-        nthreads = numba.get_num_threads() if parallel else 1
+        nthreads = self.chunks
+        parallel = nthreads > 1 and self.chooser.parallel()
         if self._buf_f.shape[:2] != (nthreads, s.n) or self._chunks_of is not nb:
             self._buf_f = np.zeros((nthreads, s.n, 3))
             self._buf_t = np.zeros((nthreads, s.n, 3))
@@ -480,8 +527,11 @@ class DEMEngine:
             hold_beta=int(self.hold_drag and self._beta_fresh))
         if self.hold_drag and not self._beta_fresh:
             nsteps = 1  # the exchange's first step evaluates the law, the rest hold its beta
-        done = leapfrog.step_kernels(self.drag_law, self.fast_math)(
-            parallel, nsteps, ctl, self._params, grains, contacts, walls, fluid, self._status)
+        kernel = leapfrog.step_kernels(self.drag_law, self.fast_math)
+        t0 = time.perf_counter()
+        done = kernel(parallel, nsteps, ctl, self._params, grains, contacts, walls, fluid, self._status)
+        if nthreads > 1:
+            self.chooser.record(parallel, done, time.perf_counter() - t0)
         self._beta_fresh = self.hold_drag
         return done
 

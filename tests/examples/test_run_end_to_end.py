@@ -182,6 +182,20 @@ def test_a_run_leaves_the_callers_thread_count(tmp_path):
     assert numba.get_num_threads() == 2
 
 
+def test_the_summary_says_how_the_kernels_ran(finished_run):
+    """Numba's threads and threading layer, the step's chunks (one a thread from
+    RUN_PARALLEL_MIN_GRAINS grains) and how they ran (erodem.threads.ExecutionChooser)."""
+    from erodem.threads import RUN_PARALLEL_MIN_GRAINS
+
+    sim, _, summary = finished_run
+    rec = summary["threads"]
+    assert rec["layer"] == numba.threading_layer()
+    assert rec["parallel_min_grains"] == RUN_PARALLEL_MIN_GRAINS == sim.model.engine.parallel_min_grains
+    many = rec["numba_threads"] > 1 and summary["grains_initial"] >= RUN_PARALLEL_MIN_GRAINS
+    assert rec["chunks"] == (rec["numba_threads"] if many else 1)
+    assert rec["execution"] == "auto" and rec["execution_switches"] >= 0
+
+
 def test_report_files(finished_run):
     sim, run_dir, _ = finished_run
     md = sim.report()

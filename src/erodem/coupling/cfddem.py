@@ -61,7 +61,6 @@ from erodem.coupling.mapping import (
     grain_cell_weights,
     interpolate_to_grains,
 )
-from erodem.engine import PARALLEL_MIN_GRAINS
 from erodem.fluid.grid import FluidGrid
 from erodem.fluid.solver import FlowFields, PorousFlowSolver, inlet_pressure
 from erodem.threads import numba_threads
@@ -531,16 +530,18 @@ class CoupledModel:
     def exchange(self) -> ExchangeDiagnostics:
         """One exchange at the current time (module docstring, steps 1-4).
 
-        Below ``erodem.engine.PARALLEL_MIN_GRAINS`` grains the mapping kernels run on one
-        Numba thread, as the DEM does: a parallel launch on a loaded machine costs
-        milliseconds (measured 18 ms against 0.6 ms per exchange for 610 grains at load 3.8 on
-        2 cores), far more than the work.
+        The mapping kernels run on parallel threads when the DEM's next call does
+        (``engine.runs_parallel()``), else on one Numba thread: a parallel launch on a loaded
+        machine costs milliseconds (measured 18 ms against 0.6 ms per exchange for 610 grains
+        at load 3.8 on 2 cores), far more than the work. The sums over grains are taken in
+        the DEM's chunk count of blocks either way, so the bits do not depend on it.
         """
-        serial = self.engine.state.n < PARALLEL_MIN_GRAINS and numba.get_num_threads() > 1
+        serial = numba.get_num_threads() > 1 and not self.engine.runs_parallel()
+        blocks = self.engine.chunks
         with numba_threads(1 if serial else None):
-            return self._exchange()
+            return self._exchange(blocks)
 
-    def _exchange(self) -> ExchangeDiagnostics:
+    def _exchange(self, blocks: int) -> ExchangeDiagnostics:
         t_start = _time.perf_counter()
         eng, grid = self.engine, self.grid
         t = eng.time
@@ -556,7 +557,8 @@ class CoupledModel:
         t_map = _time.perf_counter()
         self._weights = w = grain_cell_weights(grid, s.x, s.radius, self.method, out=self._weights)
         volume = s.volume
-        porosity, clamped = cell_porosity(grid, w, volume, floor=self.porosity_floor, warn=False)
+        porosity, clamped = cell_porosity(grid, w, volume, floor=self.porosity_floor, warn=False,
+                                          blocks=blocks)
         if clamped:
             self.clamp_count += clamped
             self.clamp_exchanges += 1
@@ -566,7 +568,7 @@ class CoupledModel:
             n_at = interpolate_to_grains(w, porosity)[missing]
             slip = eng.fluid_u[missing] - s.v[missing]
             beta_g[missing] = drag_law_beta(slip, n_at, s.radius[missing], rho, mu, self.drag)
-        beta_c, vbar_c = cell_drag_coefficient(grid, w, beta_g, s.v, volume)
+        beta_c, vbar_c = cell_drag_coefficient(grid, w, beta_g, s.v, volume, blocks)
         self.timers.mapping += _time.perf_counter() - t_map
 
         # 3. fluid step ending at t

@@ -900,7 +900,7 @@ def _raise_if_unmapped(grid, below, outside, overflow, max_cells):
         )
 
 
-def scatter_to_cells(weights: GrainCellWeights, values: np.ndarray) -> np.ndarray:
+def scatter_to_cells(weights: GrainCellWeights, values: np.ndarray, blocks: int | None = None) -> np.ndarray:
     """Sum per-grain values into cells with the mapping weights.
 
     Parameters
@@ -908,6 +908,11 @@ def scatter_to_cells(weights: GrainCellWeights, values: np.ndarray) -> np.ndarra
     weights : GrainCellWeights
     values : ndarray, (n,) or (n, m)
         Per-grain quantity (e.g. a drag force [N], shape (n, 3)).
+    blocks : int, optional
+        Blocks of grains summed apart and then added in order (default: one per Numba
+        thread). The sums' round-off depends on the block count, not on the threads that
+        run the blocks, so a run fixes it (its DEM's chunk count) to give the same bits
+        however many threads run them.
 
     Returns
     -------
@@ -920,7 +925,8 @@ def scatter_to_cells(weights: GrainCellWeights, values: np.ndarray) -> np.ndarra
     if v2.shape[0] != weights.n_grains:
         raise ValueError(f"values must have {weights.n_grains} rows, got {v2.shape[0]}")
     out = _scatter(
-        weights.cell_index, weights.weight, weights.count, v2, weights.n_cells, numba.get_num_threads()
+        weights.cell_index, weights.weight, weights.count, v2, weights.n_cells,
+        int(blocks or numba.get_num_threads()),
     )
     shape = weights.grid_shape + ((v2.shape[1],) if vector else ())
     return out.reshape(shape)
@@ -950,13 +956,14 @@ def interpolate_to_grains(weights: GrainCellWeights, field: np.ndarray) -> np.nd
     return out if vector else out[:, 0]
 
 
-def cell_solid_volume(weights: GrainCellWeights, grain_volume: np.ndarray) -> np.ndarray:
+def cell_solid_volume(weights: GrainCellWeights, grain_volume: np.ndarray, blocks: int | None = None) -> np.ndarray:
     """Solid volume per cell ``sum_g w_gc f_g V_g`` [m3], (nx, ny, nz).
 
-    ``f_g`` is ``weights.grid_fraction`` (the part of the grain below the outlet).
+    ``f_g`` is ``weights.grid_fraction`` (the part of the grain below the outlet);
+    ``blocks`` as in :func:`scatter_to_cells`.
     """
     vol = np.asarray(grain_volume, dtype=np.float64) * weights.grid_fraction
-    return scatter_to_cells(weights, vol)
+    return scatter_to_cells(weights, vol, blocks)
 
 
 def cell_porosity(
@@ -965,6 +972,7 @@ def cell_porosity(
     grain_volume: np.ndarray,
     floor: float = POROSITY_FLOOR,
     warn: bool = True,
+    blocks: int | None = None,
 ) -> tuple[np.ndarray, int]:
     """Cell porosity ``n = 1 - V_solid / (inside_fraction h^3)``, clamped at ``floor``.
 
@@ -978,6 +986,8 @@ def cell_porosity(
         Porosity floor [-] (default :data:`POROSITY_FLOOR`).
     warn : bool
         Emit a :class:`PorosityClampWarning` when cells were clamped (SPEC section 3).
+    blocks : int, optional
+        As in :func:`scatter_to_cells`.
 
     Returns
     -------
@@ -986,7 +996,7 @@ def cell_porosity(
     n_clamped : int
         Number of cells clamped at the floor.
     """
-    solid = cell_solid_volume(weights, grain_volume).ravel()
+    solid = cell_solid_volume(weights, grain_volume, blocks).ravel()
     porosity = np.empty(grid.n_cells)
     clamped = _porosity_from_solid(
         solid, np.ascontiguousarray(grid.inside_volume.ravel()), np.ascontiguousarray(grid.active.ravel()),
@@ -1008,6 +1018,7 @@ def cell_drag_coefficient(
     grain_beta: np.ndarray,
     grain_velocity: np.ndarray,
     grain_volume: np.ndarray,
+    blocks: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cell drag coefficient and mean grain velocity for the fluid solver.
 
@@ -1032,6 +1043,8 @@ def cell_drag_coefficient(
         Grain velocities [m s-1].
     grain_volume : ndarray, (n,)
         Grain volumes [m3].
+    blocks : int, optional
+        As in :func:`scatter_to_cells`.
 
     Returns
     -------
@@ -1048,7 +1061,7 @@ def cell_drag_coefficient(
         raise ValueError(f"expected beta (n,), velocity (n, 3), volume (n,) with n={n}")
     s = _scatter_drag_moments(
         weights.cell_index, weights.weight, weights.count, b, v, vol, weights.n_cells,
-        numba.get_num_threads(),
+        int(blocks or numba.get_num_threads()),
     ).reshape(grid.shape + (8,))  # fmt: skip
     inside = grid.inside_volume
     beta = np.divide(s[..., 0], inside, out=np.zeros(grid.shape), where=grid.active)

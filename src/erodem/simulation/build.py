@@ -17,6 +17,7 @@ import numpy as np
 
 from erodem.config.scenario import Scenario, ScenarioError
 from erodem.simulation.errors import RunError, RunFolderError
+from erodem.threads import RUN_PARALLEL_MIN_GRAINS
 
 log = logging.getLogger("erodem")
 
@@ -187,7 +188,7 @@ def build_model(scenario: Scenario, specimen):
     contact = CONTACT_MODELS[sc.dem.contact_model].from_scenario(sc.dem)
     engine = DEMEngine(state, walls, contact, dt=sc.reference_timestep, local_damping=sc.dem.local_damping,
                        threads=sc.dem.threads, force_timestep=sc.dem.force_timestep,
-                       fast_math=sc.dem.fast_math)
+                       fast_math=sc.dem.fast_math, parallel_min_grains=RUN_PARALLEL_MIN_GRAINS)
     if getattr(specimen, "contacts", None) is not None:
         specimen.contacts.apply(engine)  # the specimen's friction forces (the lid's are gone)
     erosion_height = None

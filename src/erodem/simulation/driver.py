@@ -225,6 +225,10 @@ class Simulation:
         model = self.build()
         eng = model.engine
         warn_if_oversubscribed(numba.get_num_threads())
+        kernels = _threads_summary(eng, int(eng.state.n))
+        log.info("Numba %d thread(s), %s threading layer: the step in %d chunk(s) (one a thread from %d "
+                 "grains), run on parallel threads or one after the other, whichever is faster",
+                 kernels["numba_threads"], kernels["layer"], kernels["chunks"], kernels["parallel_min_grains"])
         self.rows = SeriesRows(model, self.geometry, sc.seed, sc.output.measurement_radius)
         dt_f = model.fluid_dt
         schedules = {"series": TimeInterval(sc.output.interval, dt_f),
@@ -327,6 +331,7 @@ class Simulation:
             "exchanges": int(model.n_exchanges), "wall_time_s": wall,
             "dem_steps_per_s": steps / wall if wall > 0 else 0.0,
             "dem_timestep": _timestep_summary(self.scenario, model.engine),
+            "threads": _threads_summary(model.engine, rows.initial_grains),
             "porosity_clamps": int(model.clamp_count), "sample_height_m": self.sample_height,
             "tracked_grain_ids": rows.tracked,
             "geometry": geometry_record(model, self.geometry, rows.regions),
@@ -350,6 +355,24 @@ def _timestep_summary(sc, engine) -> dict:
     return {"mode": "auto", "safety": sc.dem.timestep_safety, "smallest_s": rec.smallest,
             "largest_s": rec.largest, "mean_s": engine.time / max(engine.steps, 1),
             "changes": rec.changes, "fluid_step_s": as_written(sc.fluid_timestep)}
+
+
+def _threads_summary(engine, grains: int) -> dict:
+    """How the run's kernels ran: Numba's threads and threading layer, the step's chunks at
+    the run's start (``grains`` against ``engine.parallel_min_grains``: one chunk gives the
+    same bits on any thread count), how they ran at the end (parallel threads or one after
+    the other, :class:`erodem.threads.ExecutionChooser`) and how often that changed."""
+    import numba
+
+    from erodem.threads import threading_layer
+
+    threads = numba.get_num_threads()
+    chunks = threads if threads > 1 and grains >= engine.parallel_min_grains else 1
+    return {"numba_threads": threads, "layer": threading_layer(),
+            "parallel_min_grains": engine.parallel_min_grains, "chunks": chunks,
+            "execution": engine.execution,
+            "parallel_at_end": bool(chunks > 1 and engine.chooser.mode),
+            "execution_switches": engine.chooser.switches}
 
 
 #: significant digits a product of the user's numbers is written with (100 x 2e-7 s is
