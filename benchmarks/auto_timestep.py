@@ -95,6 +95,8 @@ def main(argv=None) -> int:
 
     import numba
 
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     doc = tomllib.loads(args.scenario.read_text())
     dirs = {name: _run(name, d, args.runs, args.specimen) for name, d in _variants(doc).items()}

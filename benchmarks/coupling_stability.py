@@ -89,6 +89,8 @@ def main(argv=None) -> int:
     from erodem.simulation import Simulation
 
     if args.threads:
+        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+        prefer_openmp()
         numba.set_num_threads(args.threads)
     text = SCENARIO.format(specimen=args.specimen.resolve(), dt=args.dt, cell=args.cell, method=args.method,
                            mode=args.mode, interval=args.interval, gradient=args.gradient,

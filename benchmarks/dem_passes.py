@@ -41,6 +41,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=None,
                     help="Verlet skin / smallest diameter (default: the engine's)")
     args = ap.parse_args(argv)
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(1)
     eng = case_a(args.skin)
     eng.run(50)

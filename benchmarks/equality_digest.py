@@ -53,6 +53,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=("cylinder", "periodic", "coupled"))
     args = ap.parse_args(argv)
     for threads in args.threads:
+        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+        prefer_openmp()
         numba.set_num_threads(threads)
         for name, make in (("cylinder", cylinder_bed), ("periodic", periodic_bed)):
             if args.only not in (None, name):

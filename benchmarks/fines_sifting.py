@@ -78,6 +78,8 @@ def main(argv=None) -> int:
     from erodem.specimen.settling import StageRunner
     from erodem.units import GRAVITY_M_S2
 
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     # the settling under the submerged weight cut short (the pistons keep their budget):
     # what follows is measured here, with the engine in hand

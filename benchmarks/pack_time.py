@@ -112,6 +112,8 @@ def main(argv=None) -> int:
     ap.add_argument("--live", action="store_true", help="print each stage's row as it ends")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     load = os.getloadavg()
     print(f"erodem pack_time: numba {numba.__version__}, {os.cpu_count()} CPUs, {args.threads} "

@@ -128,6 +128,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rebuild-every", type=int, default=40)
     ap.add_argument("--only", choices=("periodic", "cylinder"), default=None)
     args = ap.parse_args(argv)
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     makers = {"periodic": periodic_bed, "cylinder": cylinder_bed}
     if args.only:

@@ -39,6 +39,8 @@ def run(threads: int) -> None:
     from erodem.simulation import Simulation
     from erodem.simulation.errors import RunError
 
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(threads)
     resume = (RUN / "checkpoint.h5").exists()
     sim = Simulation(load_scenario(SCENARIO), RUN, scenario_text=SCENARIO.read_text(), base_dir=ROOT)

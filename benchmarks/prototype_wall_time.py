@@ -148,6 +148,8 @@ def main(argv=None) -> int:
 
     from erodem.config.scenario import load_scenario
 
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     sc = load_scenario(args.scenario)
     specimen, specimen_file = _specimen(sc, args.scenario, args.specimen)

@@ -429,6 +429,8 @@ def main(argv=None) -> int:
     if not args.report:
         import numba
 
+        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+        prefer_openmp()
         numba.set_num_threads(args.threads)
         paths = write_scenarios(args.duration)
         for name, prep, _ in variants(args.only):

@@ -543,6 +543,8 @@ def main(argv=None) -> int:
     if not args.report:
         import numba
 
+        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+        prefer_openmp()
         numba.set_num_threads(args.threads)
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
         for name in args.only or VARIANTS:

@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lever", choices=LEVERS, default="fast_math")
     args = ap.parse_args(argv)
     sc = load_scenario(args.scenario) if args.scenario else parse_scenario_text(DEFAULT_SCENARIO)
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     models = {"exact": _model(sc, args.specimen, args.threads, args.gradient, None),
               args.lever: _model(sc, args.specimen, args.threads, args.gradient, args.lever)}

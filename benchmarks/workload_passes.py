@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gradient", type=float, help="a constant gradient instead of the ramp")
     args = ap.parse_args(argv)
     sc = load_scenario(args.scenario) if args.scenario else parse_scenario_text(DEFAULT_SCENARIO)
+    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
+    prefer_openmp()
     numba.set_num_threads(args.threads)
     model, _ = build_model(sc, load_specimen(args.specimen))
     model.engine.threads = args.threads

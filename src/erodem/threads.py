@@ -125,6 +125,7 @@ def numba_threads(threads: int | None):
 
     Raises ``ValueError`` (from Numba) for a count outside 1..``numba.config.NUMBA_NUM_THREADS``.
     """
+    prefer_openmp()  # setting or reading the count starts Numba's layer
     if threads is None:
         yield numba.get_num_threads()
         return
