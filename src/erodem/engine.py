@@ -315,8 +315,8 @@ class DEMEngine:
         self.threads = None if threads is None else int(threads)
         if not int(parallel_min_grains) >= 1:
             raise ValueError(f"parallel_min_grains = {parallel_min_grains!r}; must be >= 1")
-        #: from this many grains, with more than one Numba thread, the step launches its
-        #: parallel kernels (below it the serial twins: the same results on any thread count)
+        #: from this many grains, with more than one Numba thread, the step is split in one
+        #: chunk a thread (below it one chunk: the same results on any thread count)
         self.parallel_min_grains = int(parallel_min_grains)
         self.execution = "auto"
         self.force_timestep = bool(force_timestep)

@@ -411,8 +411,9 @@ def advance(parallel, nsteps, ctl, params, grains, contacts, walls, fluid, statu
     """Advance up to ``nsteps`` steps of ``ctl.dt`` [s]; returns the number done.
 
     A template: :func:`step_kernels` compiles it, per drag law, calling that law's
-    grain pass. ``parallel`` selects the threaded passes (one chunk per thread) or their
-    serial twins (one chunk).
+    grain pass. ``parallel`` selects the threaded passes or their serial twins, which run
+    the same chunks (``contacts.chunk_rows``) one after the other and reduce them in the same
+    order: the same bits (:class:`erodem.threads.ExecutionChooser` picks between them).
 
     The bundles (:mod:`erodem.integrate.bundles`) and ``params``
     (:class:`~erodem.contact.linear.ContactParams`) hold the engine's arrays
