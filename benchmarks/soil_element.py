@@ -260,6 +260,8 @@ def restore_state() -> None:
         return
     for src in sorted(p for p in STATE.rglob("*") if p.is_file()):
         dst = RUNS / src.relative_to(STATE)
+        if src.name == "packing.checkpoint.h5" and (dst.parent / "specimen.h5").exists():
+            continue  # the packing has finished since: its checkpoint is spent
         if not dst.exists():
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dst)
