@@ -412,6 +412,13 @@ def _series(name: str) -> Path | None:
     return None
 
 
+def _running(name: str) -> bool:
+    """Whether the variant's series is that of a run still under way (no reading yet)."""
+    summary = RUNS / name / "summary.json"
+    done = summary.exists() and json.loads(summary.read_text()).get("status") == "completed"
+    return _series(name) == RUNS / name / "timeseries.csv" and not done
+
+
 def experiment_section() -> list[str]:
     """Part (b)'s row: erodem's predicted gradients with their brackets, beside the experiment's
     0.38, the seed model's 4.0 / 10 and the element's own Terzaghi and Skempton-Brogan gradients;
@@ -425,6 +432,10 @@ def experiment_section() -> list[str]:
     if series is None:
         return ["The experiment's element has not run yet.", ""]
     s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
+    if _running("experiment"):
+        return [f"The experiment's element is running: its series reaches t = {s['time'][-1]:.3g} s, "
+                f"in the step at i = {s['gradient'][-1]:g} (run.log in runs/soil-element/experiment/). "
+                "Its gradients are read when it has run one step past its failure.", ""]
     c = conclude(s)
     gradients = ""
     specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
@@ -464,7 +475,7 @@ def write_outlet_figure() -> Path | None:
     from erodem.report.critical import conclude
 
     found = [(n, _series(n)) for n in list(PERIODIC) + list(EXPERIMENT)]
-    found = [(n, p) for n, p in found if p is not None]
+    found = [(n, p) for n, p in found if p is not None and not _running(n)]
     if not found:
         return None
     FIGURES.mkdir(parents=True, exist_ok=True)
