@@ -31,6 +31,7 @@ usage: python benchmarks/soil_element.py [--only periodic-1x seed-i4 ...] [--thr
 from __future__ import annotations
 
 import argparse
+import filecmp
 import json
 import math
 import os
@@ -239,6 +240,10 @@ def save_state() -> list[Path]:
             continue  # finished (a run, or the specimen of a finished run): its extract is kept
         for name in STATE_FILES:
             src = folder / name
+            if name == "specimen.h5" and folder.parent == RUNS and src.exists() and any(
+                    filecmp.cmp(src, packed, shallow=False)
+                    for packed in (RUNS / "specimens").glob("*/specimen.h5")):
+                continue  # a run's copy of a packed specimen: run_variant copies it back
             if src.exists():
                 dst = STATE / src.relative_to(RUNS)
                 dst.parent.mkdir(parents=True, exist_ok=True)
