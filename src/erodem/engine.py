@@ -475,12 +475,16 @@ class DEMEngine:
         self._execution = value
         self.chooser = ExecutionChooser(modes[value])
 
-    @property
-    def chunks(self) -> int:
-        """How many chunks the step's work is split in: one per Numba thread from
+    def chunks_for(self, grains: int) -> int:
+        """How many chunks a step of ``grains`` grains is split in: one per Numba thread from
         ``parallel_min_grains`` grains, else one."""
         threads = numba.get_num_threads()
-        return threads if threads > 1 and self.state.n >= self.parallel_min_grains else 1
+        return threads if threads > 1 and grains >= self.parallel_min_grains else 1
+
+    @property
+    def chunks(self) -> int:
+        """How many chunks the step's work is split in now (:meth:`chunks_for`)."""
+        return self.chunks_for(self.state.n)
 
     def runs_parallel(self) -> bool:
         """Whether the next kernel call runs its chunks on parallel threads."""

@@ -367,7 +367,7 @@ def _threads_summary(engine, grains: int) -> dict:
     from erodem.threads import threading_layer
 
     threads = numba.get_num_threads()
-    chunks = threads if threads > 1 and grains >= engine.parallel_min_grains else 1
+    chunks = engine.chunks_for(grains)
     return {"numba_threads": threads, "layer": threading_layer(),
             "parallel_min_grains": engine.parallel_min_grains, "chunks": chunks,
             "execution": engine.execution,
