@@ -79,16 +79,26 @@ SCALING_SPECIMEN = "test-model-confined"
 #: part (b), the experiment: its specimen (grading as ranges, n 0.23, layered) in a periodic
 #: element 30 x 30 x 60 mm under the physical ramp i = 0.1, 0.2, ..., the example as it is
 EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
+#: the experiment's first run, with no rest: its first step (i = 0.1 for 0.1 s), where the
+#: packing's unfinished settling turned the flow downward, kept as the record of that (its
+#: folder runs/soil-element/experiment-norest, its extract in tests/data); stopped there on
+#: 2026-12-24 and started again with the rest
+EXPERIMENT_NOREST = "experiment-norest"
+#: the experiment's rest at i = 0 before its ramp [s] (examples/experiment-element.toml), which
+#: the scaled variants keep: the same specimen, settled the same way, under each ramp
+EXPERIMENT_REST_S = 0.2
 #: part (c) on the experiment's specimen (the experiment's packing, not packed again), variant
 #: -> its [loading]: the seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x
 #: the physical ramp's Terzaghi 1.27 / 10 ... and 4 x Terzaghi), and the physical ramp with
 #: twice the hold (0.2 s a step, to the experiment's Terzaghi 1.3). Both stop one step past
 #: their failure (loading.stop_after_failure), so the doubled hold costs twice the physical
 #: ramp's steps up to its failure, not 2.6 s
-EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1},
-                                        "duration": 0.5, "stop_after_failure": 1},
-                     "experiment-hold2": {"gradient": {"kind": "steps", "start": 0.1, "step": 0.1, "period": 0.2},
-                                          "duration": 2.6, "stop_after_failure": 1}}
+EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1,
+                                                     "rest": EXPERIMENT_REST_S},
+                                        "duration": round(EXPERIMENT_REST_S + 0.5, 9), "stop_after_failure": 1},
+                     "experiment-hold2": {"gradient": {"kind": "steps", "start": 0.1, "step": 0.1, "period": 0.2,
+                                                       "rest": EXPERIMENT_REST_S},
+                                          "duration": round(EXPERIMENT_REST_S + 2.6, 9), "stop_after_failure": 1}}
 #: what each scaled variant's name says after the experiment's
 SCALED_NAMES = {"experiment-x10": "the seed's ramp x 10: i = 1, 2, ... 0.1 s each",
                 "experiment-hold2": "the physical ramp with twice the hold: i = 0.1, 0.2, ... 0.2 s each"}
@@ -333,11 +343,17 @@ def write_extracts() -> list[Path]:
 
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
-    for name in VARIANTS:
+    for name in VARIANTS + [EXPERIMENT_NOREST]:
         summary = RUNS / name / "summary.json"
-        if not summary.exists() or json.loads(summary.read_text()).get("status") != "completed":
+        if not summary.exists():
+            continue
+        status = json.loads(summary.read_text()).get("status")
+        if status != "completed" and not (name == EXPERIMENT_NOREST and status == "interrupted"):
             continue
         s = {k: np.asarray(v, float) for k, v in read_series(RUNS / name / "timeseries.csv").items()}
+        if name == EXPERIMENT_NOREST:  # its first step, the record of the rain
+            keep = s["gradient"] == s["gradient"][0]
+            s = {k: v[keep] for k, v in s.items()}
         path = EXTRACTS / f"{name}.csv"
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)

@@ -34,7 +34,7 @@ class GradientSchedule:
         if isinstance(cfg, ConstantGradient):
             return cls("constant", (cfg.value,))
         if isinstance(cfg, StepGradient):
-            return cls("steps", (cfg.start, cfg.step, cfg.period))
+            return cls("steps", (cfg.start, cfg.step, cfg.period, cfg.rest))
         if isinstance(cfg, TableGradient):
             return cls("table", (tuple(cfg.time), tuple(cfg.value)))
         raise TypeError(f"unknown gradient config {cfg!r}")
@@ -48,20 +48,26 @@ class GradientSchedule:
         return float(np.interp(t, times, values))
 
     def step_index(self, t: float) -> int:
-        """Index of the loading step holding time t (0 for constant and table loads)."""
+        """Index of the loading step holding time t (0 for constant and table loads; -1 in the
+        rest of a ``"steps"`` load, its hold at i = 0 before the first step)."""
         if self.kind == "steps":
-            # a small tolerance keeps t = k * period (accumulated in floating point) in step k
-            return int(math.floor(t / self.params[2] + STEP_INDEX_TOLERANCE))
+            period = self.params[2]
+            rest = self.params[3] if len(self.params) > 3 else 0.0  # (start, step, period[, rest])
+            # a small tolerance keeps t = rest + k * period (accumulated in floating point) in step k
+            return int(math.floor((t - rest) / period + STEP_INDEX_TOLERANCE))
         return 0
 
     def step_value(self, k: int) -> float:
-        """The gradient of the k-th step of a ``"steps"`` load, as the user wrote it.
+        """The gradient of the k-th step of a ``"steps"`` load, as the user wrote it (0 for
+        k < 0, the rest).
 
         ``start + k step`` in decimal arithmetic on the numbers as written, then the float
         nearest to that: a ramp 0.1, 0.2, ... gives 0.3 at k = 2, where the float sum
         ``0.1 + 2 x 0.1`` is 0.30000000000000004 (issue 25).
         """
-        start, step, _ = self.params
+        if k < 0:
+            return 0.0
+        start, step = self.params[0], self.params[1]
         return float(Decimal(repr(float(start))) + int(k) * Decimal(repr(float(step))))
 
 

@@ -65,9 +65,12 @@ def test_the_scaled_experiment_changes_only_its_ramp(name):
     assert changed == SCALED_CHANGES[name]
     loading, physical = _doc(path)["loading"], base["loading"]
     assert loading["stop_after_failure"] == physical["stop_after_failure"] == 1
+    # the same rest at i = 0 first: the same specimen, settled the same way, under each ramp
+    rest = physical["gradient"]["rest"]
+    assert loading["gradient"]["rest"] == rest == soil_element.EXPERIMENT_REST_S
     if name == "experiment-x10":  # every gradient x 10, the same hold
         assert loading["gradient"]["start"] == pytest.approx(soil_element.SEED_GRADIENT_FACTOR * physical["gradient"]["start"])
         assert loading["gradient"]["step"] == pytest.approx(soil_element.SEED_GRADIENT_FACTOR * physical["gradient"]["step"])
     else:  # the same gradients, each held twice as long, to the same last gradient
         assert loading["gradient"]["period"] == pytest.approx(2 * physical["gradient"]["period"])
-        assert loading["duration"] == pytest.approx(2 * physical["duration"])
+        assert loading["duration"] - rest == pytest.approx(2 * (physical["duration"] - rest))

@@ -54,7 +54,9 @@ def _what(sc, purpose: str) -> str:
     if purpose == "check":
         purpose = "run" if sc.loading is not None else "pack"
     if purpose == "run":
-        return (f"valid for erodem run ({sc.name!r}; duration {sc.loading.duration:g} s, "
+        rest = getattr(sc.loading.gradient, "rest", 0.0)
+        held = f", of which a rest of {rest:g} s at i = 0 first" if rest > 0 else ""
+        return (f"valid for erodem run ({sc.name!r}; duration {sc.loading.duration:g} s{held}, "
                 f"DEM step {_step(sc)}, fluid step {sc.fluid_timestep:g} s)")
     if purpose == "pack":
         return (f"valid for erodem pack ({sc.name!r}; no [loading]: check it with --for run "

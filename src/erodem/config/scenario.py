@@ -487,12 +487,17 @@ class ConstantGradient(_Section):
 
 
 class StepGradient(_Section):
-    """i = start + step * floor(t / period)."""
+    """i = start + step * floor((t - rest) / period) from t = rest on; i = 0 before (the rest)."""
 
     kind: Literal["steps"]
     start: NonNegative
     step: Number
     period: bounded(gt=0.0, unit="s") = Field(description="[s]")
+    rest: bounded(ge=0.0, unit="s") = Field(
+        0.0, description="a hold at i = 0 before the first step [s] (part of loading.duration): a "
+                         "specimen packed not at rest settles under water, the fluid's drag on it, "
+                         "before the ramp; the run's conclusion reads the steps after it "
+                         "(docs/outputs.md, \"A rest before the ramp\")")
 
 
 class TableGradient(_Section):
@@ -523,6 +528,14 @@ class Loading(_Section):
         None, description="end the ramp this many gradient steps after the first whose skeleton deforms "
                           "(0: at the end of that step); none: run the whole duration. Only with "
                           "gradient.kind = \"steps\" (docs/outputs.md, \"Ending a ramp at the failure\")")
+
+    @model_validator(mode="after")
+    def _rest_within_duration(self):
+        rest = getattr(self.gradient, "rest", 0.0)
+        if rest >= self.duration:
+            raise ValueError(f"gradient.rest = {rest:g} s: the hold at i = 0 must end before the run "
+                             f"does (loading.duration = {self.duration:g} s, which includes the rest)")
+        return self
 
     @model_validator(mode="after")
     def _stop_on_steps(self):

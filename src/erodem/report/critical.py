@@ -23,6 +23,12 @@ All thresholds are explicit fields of :class:`StageThresholds`.
   skeleton loosening (coarse moving), fine-particle loss (fines migrating),
   consolidation (porosity decreasing or unchanged).
 
+A leading hold at i = 0 (the rest of a ``"steps"`` load, ``loading.gradient.rest``) is not
+a step: no gradient acts there, so no critical gradient can lie in it. The steps are read
+from its end: their porosity change from the porosity at the rest's end, the first step's
+fine loss from the loss there, the Darcy trend from the steps after it. What the rest did
+(the settling of a specimen packed not at rest) is :attr:`Conclusion.rest`.
+
 A gradient step only brackets a critical gradient: if the event first shows at step k > 0,
 the critical gradient lies between the last step without it, ``g[k-1]``, and the first
 with it, ``g[k]`` (reported as ``g[k]``, the SPEC's "lowest applied gradient at which",
@@ -63,6 +69,35 @@ class StepSummary:
     darcy_velocity: float  # the Darcy trend at this gradient
     porosity_change: float  # mean region porosity, end of step - start of the run
     stage: str
+
+
+@dataclass(frozen=True)
+class RestSummary:
+    """The leading hold at i = 0 (``loading.gradient.rest``): how the specimen settled there.
+
+    Attributes
+    ----------
+    duration_s : float
+        From the first row to the rest's last row [s].
+    fine_loss_percent : float
+        Fine mass lost in the rest, % of the initial fine mass.
+    mean_fine_speed, mean_coarse_speed : float
+        Mean over the rest's rows of the tracked fines' and coarse grains' mean speed [m/s].
+    end_fine_speed : float
+        The tracked fines' mean speed at the rest's end [m/s]: near 0 where the settling has ended.
+    outlet_velocity : float
+        At the rest's end [m/s], upward positive: the water that settling fines drag down.
+    porosity_change : float
+        The porosity the steps are measured on (:func:`expansion_column`), rest's end - start.
+    """
+
+    duration_s: float
+    fine_loss_percent: float
+    mean_fine_speed: float
+    mean_coarse_speed: float
+    end_fine_speed: float
+    outlet_velocity: float
+    porosity_change: float
 
 
 #: How a critical gradient came out of a run (:class:`CriticalGradient`).
@@ -133,12 +168,15 @@ class Conclusion:
     headline : str
         One sentence: ``heave at the first step (i = 4); initiation not resolved``, or the two
         gradients as :meth:`CriticalGradient.describe` writes them.
+    rest : RestSummary or None
+        The leading hold at i = 0, where the series has one.
     """
 
     steps: list
     initiation: CriticalGradient
     skeleton_deformation: CriticalGradient
     headline: str
+    rest: "RestSummary | None" = None
 
     def summary_fields(self) -> dict:
         """The summary.json fields: ``initiation_gradient`` and ``skeleton_deformation_gradient``
@@ -152,6 +190,7 @@ class Conclusion:
             "conclusion": self.headline,
             "stages": [{"gradient": st.gradient, "stage": st.stage, "fine_loss_percent": st.fine_loss_percent}
                        for st in self.steps],
+            **({"rest": asdict(self.rest)} if self.rest is not None else {}),
         }
 
 
@@ -162,15 +201,16 @@ def conclude(series: dict[str, np.ndarray], th: StageThresholds = StageThreshold
     first step, both gradients at or below it: the whole bed moves, so no migration of the
     fines through a standing skeleton can be told apart.
     """
-    steps, first_migrating, first_skeleton = _classify(series, th)
+    steps, first_migrating, first_skeleton, rest = _classify(series, th)
     gradients = [st.gradient for st in steps]
     if not steps:
         none = CriticalGradient(NOT_REACHED, None, None, None)
-        return Conclusion([], none, none, "no rows: nothing to conclude")
+        return Conclusion([], none, none, "no gradient step: nothing to conclude" if rest is not None
+                          else "no rows: nothing to conclude", rest)
     if steps[0].stage == "overall heave":
         below = CriticalGradient.from_steps(gradients, 0)
         return Conclusion(steps, below, below,
-                          f"heave at the first step (i = {gradients[0]:g}); initiation not resolved")
+                          f"heave at the first step (i = {gradients[0]:g}); initiation not resolved", rest)
     ini = CriticalGradient.from_steps(gradients, first_migrating)
     ske = CriticalGradient.from_steps(gradients, first_skeleton)
     headline = (f"initiation gradient {ini.describe()}; "
@@ -179,7 +219,7 @@ def conclude(series: dict[str, np.ndarray], th: StageThresholds = StageThreshold
         headline += "; both in the same step: the ramp does not separate them"
     if len(steps) == 1:
         headline += f" (one gradient, i = {gradients[0]:g}: a critical gradient is below it or not reached)"
-    return Conclusion(steps, ini, ske, headline)
+    return Conclusion(steps, ini, ske, headline, rest)
 
 
 def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageThresholds()):
@@ -195,10 +235,11 @@ def summarise_steps(series: dict[str, np.ndarray], th: StageThresholds = StageTh
 
 
 def _classify(series, th):
-    """(steps, index of the first step with fines migrating, ... with the skeleton moving)."""
+    """(steps, index of the first step with fines migrating, ... with the skeleton moving,
+    the rest's :class:`RestSummary` or None)."""
     g = np.asarray(series["gradient"], float)
     if g.size == 0:
-        return [], None, None
+        return [], None, None, None
     # contiguous runs of the same gradient
     cuts = np.flatnonzero(np.diff(g) != 0) + 1
     groups = np.split(np.arange(g.size), cuts)
@@ -207,6 +248,16 @@ def _classify(series, th):
     por = np.asarray(series[expansion_column(series)], float)
     coarse = mean_speed(series, "speed_C")
     fine = mean_speed(series, "speed_F")
+    time = np.asarray(series["time"], float) if "time" in series else np.arange(g.size, dtype=float)
+    rest = None
+    por0 = por[0]
+    if g[0] == 0.0 and len(groups) >= 1:  # the leading hold at i = 0: not a step (module doc)
+        held = groups.pop(0)
+        end = held[-1]
+        rest = RestSummary(float(time[end] - time[held[0]]), float(fine_loss[end]),
+                           _finite_mean(fine[held]), _finite_mean(coarse[held]),
+                           _finite_mean(fine[end:end + 1]), float(outlet[end]), float(por[end] - por[0]))
+        por0 = por[end]
     # Darcy trend through the origin from the first steps' end velocities
     ends = [grp[-1] for grp in groups]
     fit = ends[: max(1, th.darcy_fit_steps)]
@@ -225,7 +276,7 @@ def _classify(series, th):
         cspeed = _finite_mean(coarse[grp])
         v_end = float(outlet[grp[-1]])
         v_darcy = k * gi
-        dpor = float(por[grp[-1]] - por[0])
+        dpor = float(por[grp[-1]] - por0)
         migrating = (loss - first_step_loss > th.fines_rise and len(steps) > 0) or fspeed > th.fine_speed
         darcy_off = v_darcy > 0 and abs(v_end - v_darcy) / v_darcy > th.darcy_departure
         # SPEC section 8: the skeleton moves and the flow leaves Darcy; a bed that expands
@@ -247,7 +298,7 @@ def _classify(series, th):
         if skeleton and critical is None:
             critical = len(steps)
         steps.append(StepSummary(gi, loss, fspeed, cspeed, v_end, v_darcy, dpor, stage))
-    return steps, initiation, critical
+    return steps, initiation, critical, rest
 
 
 def expansion_column(series) -> str:
