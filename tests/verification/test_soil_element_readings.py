@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from erodem.io.outputs import read_series
-from erodem.report.critical import BELOW_FIRST_STEP, RESOLVED, conclude
+from erodem.report.critical import BELOW_FIRST_STEP, RESOLVED, StageThresholds, conclude
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 #: Terzaghi's gradient (G_s - 1)(1 - n) of the periodic-1x specimen (n = 0.3337, G_s = 2.65)
@@ -73,3 +73,25 @@ def test_ten_times_the_gradient_is_not_ten_times_faster():
     assert abs(slow["porosity_mean"][1] - slow["porosity_mean"][0]) < 0.002
     # the seepage velocities end more than 10 x apart: the larger gradient opened the soil
     assert fast["outlet_velocity"][1] > 12.0 * slow["outlet_velocity"][1]
+
+
+def test_the_experiments_first_step_without_a_rest_reads_its_settling_not_seepage():
+    """(b), the experiment element's first run (no rest, 2026-12-24; its first step, i = 0.1
+    for 0.1 s): the packing's unfinished settling, not the gradient, sets the flow. Fines
+    falling through the skeleton hand their submerged weight to the water (the fines that
+    touch nothing alone: an equivalent gradient of 0.108 at 0.05 s, 0.090 at 0.1 s), so the
+    water flows down through the whole step while the skeleton stands still. The Darcy line
+    through it points the wrong way: why the run starts again with a rest at i = 0
+    (docs/outputs.md, "A rest before the ramp")."""
+    s = {k: np.asarray(v, float) for k, v in read_series(DATA / "soil-element" / "experiment-norest.csv").items()}
+    assert np.all(s["gradient"] == 0.1) and s["time"][-1] == pytest.approx(0.1)
+    flowing = s["time"] >= 0.002
+    assert np.all(s["outlet_velocity"][flowing] < 0.0) and s["outlet_velocity"].min() < -1e-3
+    c = conclude(s)
+    th = StageThresholds()
+    (step,) = c.steps
+    assert step.darcy_velocity < 0.0  # a trend through this step could never be departed from
+    assert step.mean_coarse_speed < 0.1 * th.coarse_speed  # the skeleton stands
+    assert step.mean_fine_speed > 0.5 * th.fine_speed  # the fines rain: 4.2 mm/s
+    assert np.all(s["mass_loss_fine_percent"] == 0.0)
+    assert abs(s["skeleton_porosity_mean"][-1] - s["skeleton_porosity_mean"][0]) < 1e-3
