@@ -116,3 +116,18 @@ def test_a_series_that_is_all_rest_concludes_nothing():
     c = conclude(_series([]))
     assert c.steps == [] and c.initiation.status == NOT_REACHED and c.rest is not None
     assert "no gradient step" in c.headline
+
+
+def test_the_not_at_rest_warning_names_the_rest_that_settles_it(caplog):
+    from types import SimpleNamespace
+
+    from erodem.simulation.build import warn_if_not_at_rest
+
+    unrested = SimpleNamespace(report=SimpleNamespace(converged=False, unbalanced_force_ratio=7.9e-3,
+                                                      max_overlap_ratio=9.5e-3, note="the fines' rain"))
+    with caplog.at_level("WARNING", logger="erodem"):
+        warn_if_not_at_rest(unrested)
+        warn_if_not_at_rest(unrested, 0.2)
+    without, with_rest = [r.getMessage() for r in caplog.records]
+    assert "loading.gradient.rest" in without and "first gradient step reads the settling" in without
+    assert "settles under water in the rest of 0.2 s at i = 0" in with_rest

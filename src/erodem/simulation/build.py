@@ -150,15 +150,23 @@ def specimen_stress_record(specimen) -> dict:
         return {"note": f"not evaluated: {err}"}
 
 
-def warn_if_not_at_rest(specimen) -> None:
+def warn_if_not_at_rest(specimen, rest: float = 0.0) -> None:
     """Say on the console when the run starts from a specimen that is not at rest: its first
-    ramp step then reads the packing's unfinished settling, not the soil's response."""
+    ramp step then reads the packing's unfinished settling, not the soil's response, unless
+    a rest (``loading.gradient.rest`` = ``rest`` [s] > 0) settles it under water first."""
     record = specimen_rest_record(specimen)
     if record["at_rest"] is False:
+        if rest > 0.0:
+            log.warning("the specimen is NOT at rest (%s): it settles under water in the rest of "
+                        "%g s at i = 0 before the ramp (loading.gradient.rest); summary.json's \"rest\" "
+                        "says how far (its fines' speed and the outlet velocity at its end)",
+                        record.get("note", ""), rest)
+            return
         log.warning("the specimen is NOT at rest (%s): the run starts from a packing that did not "
                     "reach its equilibrium criterion, so its first gradient step reads the settling "
                     "still under way; pack it again with a larger sample.packing.max_steps (see "
-                    "docs/specimen.md, \"Stage log\"). summary.json records this under \"specimen\"",
+                    "docs/specimen.md, \"Stage log\"), or let it settle under water first "
+                    "(loading.gradient.rest, docs/outputs.md). summary.json records this under \"specimen\"",
                     record.get("note", ""))
 
 

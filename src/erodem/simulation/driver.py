@@ -148,7 +148,8 @@ class Simulation:
     def build(self):
         """Specimen, DEM engine, fluid grid and solver, coupled model; returns the model."""
         specimen = obtain_specimen(self.scenario, self.run_dir, self.base_dir, self.given_specimen)
-        warn_if_not_at_rest(specimen)
+        loading = self.scenario.loading
+        warn_if_not_at_rest(specimen, getattr(loading.gradient, "rest", 0.0) if loading is not None else 0.0)
         self.stress_record = specimen_stress_record(specimen)  # before the run moves the grains
         self.model, self.geometry = build_model(self.scenario, specimen)
         self.specimen = specimen
