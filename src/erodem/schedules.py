@@ -100,6 +100,13 @@ class TimeInterval:
         """Step of the k-th firing."""
         return int(math.floor(k * self.interval / self.step + 0.5))
 
+    def fires_at(self, n: int) -> bool:
+        """Whether one of the firings is at step ``n``."""
+        k = max(0, int(math.floor(n * self.step / self.interval)) - 1)
+        while self.step_of(k) < n:
+            k += 1
+        return self.step_of(k) == n
+
     @property
     def next_step(self) -> int:
         """Step of the next firing."""

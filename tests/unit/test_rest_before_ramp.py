@@ -131,3 +131,11 @@ def test_the_not_at_rest_warning_names_the_rest_that_settles_it(caplog):
     without, with_rest = [r.getMessage() for r in caplog.records]
     assert "loading.gradient.rest" in without and "first gradient step reads the settling" in without
     assert "settles under water in the rest of 0.2 s at i = 0" in with_rest
+
+
+def test_the_checkpoint_schedule_says_whether_the_rest_ends_at_one_of_its_firings():
+    from erodem.schedules import TimeInterval
+
+    every = TimeInterval(0.01, 2e-5)  # the experiment's checkpoints: every 500 exchanges
+    assert every.fires_at(10_000) and every.fires_at(0) and not every.fires_at(10_001)
+    assert not TimeInterval(0.03, 2e-5).fires_at(10_000)  # 0.2 s is no multiple of 0.03 s

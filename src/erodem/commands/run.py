@@ -1,4 +1,8 @@
-"""``erodem run [SCENARIO] [-o RUN_DIR] [--resume | --overwrite]``.
+"""``erodem run [SCENARIO] [-o RUN_DIR] [--resume | --overwrite | --from-rest SOURCE_RUN_DIR]``.
+
+``--from-rest`` starts the run at the end of the rest (``loading.gradient.rest``) of the run
+in SOURCE_RUN_DIR, whose scenario differs from this one only in the ramp after the rest
+(:mod:`erodem.simulation.branch`): the same run as from t = 0, for the cost of its ramp.
 
 Exit status: 0 when the run completed; 2 when it could not start or failed (a bad
 scenario, a folder that already holds a run, an unusable checkpoint, a blow-up; the
@@ -22,6 +26,9 @@ def add_arguments(parser):
     mode.add_argument("--resume", action="store_true", help="continue the run in the folder from its last checkpoint")
     mode.add_argument("--overwrite", action="store_true",
                       help="replace the run in the folder (its files are removed first)")
+    mode.add_argument("--from-rest", metavar="SOURCE_RUN_DIR", default=None,
+                      help="start at the end of the rest of the run in SOURCE_RUN_DIR (its scenario "
+                           "the same but for the ramp after the rest)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
 
@@ -35,7 +42,14 @@ def run(args) -> int:
 
     try:
         sim = Simulation.from_config(args.scenario, run_dir=args.output)
-        summary = sim.run(resume=args.resume, progress=not args.no_progress,
+        source = getattr(args, "from_rest", None)
+        if source is not None:
+            from erodem.simulation.branch import branch_from_rest
+
+            rest = branch_from_rest(sim.scenario, source, args.output)
+            print(f"erodem run: starting at the end of the rest (t = {rest:g} s) of the run in {source}",
+                  file=sys.stderr)
+        summary = sim.run(resume=args.resume or source is not None, progress=not args.no_progress,
                           overwrite=getattr(args, "overwrite", False))
         if not args.no_report:
             sim.report()

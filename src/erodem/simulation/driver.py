@@ -88,6 +88,10 @@ checkpoint_interval = 2e-2
 """
 
 CHECKPOINT_FILE = "checkpoint.h5"
+#: the checkpoint at the end of the rest (``loading.gradient.rest``), kept: a run whose
+#: scenario differs only in its ramp starts there (``erodem run --from-rest``,
+#: :mod:`erodem.simulation.branch`)
+REST_CHECKPOINT_FILE = "rest.checkpoint.h5"
 #: the cached specimen of a run folder (packed once, reused by a resumed run)
 SPECIMEN_FILE = "specimen.h5"
 #: files whose presence says a folder holds a run (results, not only a failed start)
@@ -95,7 +99,7 @@ RUN_MARKERS = ("summary.json", "timeseries.csv", CHECKPOINT_FILE, PACKING_CHECKP
 #: what a run writes into its folder (files and folders); ``--overwrite`` removes these,
 #: and their temporary files, and nothing else (docs/outputs.md)
 RUN_FILES = (*RUN_MARKERS, "run.log", "run.h5", "scenario.toml", "scenario.resolved.toml",
-             "report.md", SPECIMEN_FILE, "figures", "snapshots", "vtk")
+             "report.md", SPECIMEN_FILE, REST_CHECKPOINT_FILE, "figures", "snapshots", "vtk")
 
 
 class Simulation:
@@ -267,9 +271,20 @@ class Simulation:
                 watch.step_ended(applied)
             return watch.reached is not None
 
+        rest = getattr(sc.loading.gradient, "rest", 0.0)
+        rest_exchanges = exchange_count(rest, dt_f) if rest > 0.0 else None
+        if rest_exchanges is not None and not schedules["checkpoints"].fires_at(rest_exchanges):
+            log.info("the rest's end (t = %g s) is not a checkpoint time (output.checkpoint_interval = %g s): "
+                     "no %s is kept, so no run can start from it (--from-rest)", rest,
+                     sc.output.checkpoint_interval, REST_CHECKPOINT_FILE)
+
         def checkpoint():
             save_checkpoint(ckpt, parts, time=eng.time)
             log.info("checkpoint at t = %.6g s", eng.time)
+            if model.n_exchanges == rest_exchanges:
+                shutil.copyfile(ckpt, self.run_dir / REST_CHECKPOINT_FILE)
+                log.info("the rest's end: its checkpoint kept as %s (a run differing only in its "
+                         "ramp can start from it: erodem run --from-rest)", REST_CHECKPOINT_FILE)
 
         events = [Event(schedules["series"], write_row),
                   Event(schedules["snapshots"], lambda: outputs.snapshot(model)),

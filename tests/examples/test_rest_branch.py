@@ -1,0 +1,76 @@
+"""``erodem run --from-rest``: a run started at the end of another run's rest is the run it
+would have been from t = 0 (erodem.simulation.branch). Bit for bit: before the rest's end
+both runs hold i = 0 and the same everything else, and the DEM's bits do not depend on how
+often a run was stopped and resumed (a resumed run continues from its checkpoint exactly)."""
+
+import numpy as np
+import pytest
+
+from erodem.cli import main
+from erodem.io.outputs import read_series
+from erodem.simulation.driver import REST_CHECKPOINT_FILE
+from tests.examples.small_runs import FILE_SCENARIO, specimen_file
+
+REST, PERIOD = 2e-4, 2e-4  # s: 10 exchanges each
+DURATION = REST + 2 * PERIOD
+PHYSICAL = "start = 0.1, step = 0.1"
+SCALED = "start = 1.0, step = 1.0"  # the seed's x 10
+
+
+def _scenario(folder, ramp, extra=""):
+    text = FILE_SCENARIO.replace("DURATION", repr(DURATION)).replace(
+        'gradient = { kind = "steps", start = 0.1, step = 0.1, period = 1e-3 }',
+        f'gradient = {{ kind = "steps", {ramp}, period = {PERIOD!r}, rest = {REST!r} }}').replace(
+        "checkpoint_interval = 1e-3", "checkpoint_interval = 1e-4") + extra
+    name = ("scaled" if ramp == SCALED else "physical") + ("-other" if extra else "")
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _run(*args):
+    assert main(["run", *map(str, args), "--no-progress", "--no-report"]) == 0
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("branch")
+    specimen_file(folder)
+    physical, scaled = _scenario(folder, PHYSICAL), _scenario(folder, SCALED)
+    _run(physical, "-o", folder / "physical")
+    _run(scaled, "-o", folder / "scaled")
+    _run(scaled, "-o", folder / "scaled-from-rest", "--from-rest", folder / "physical")
+    return folder
+
+
+def test_the_run_with_a_rest_keeps_its_checkpoint_at_the_rests_end(runs):
+    assert (runs / "physical" / REST_CHECKPOINT_FILE).exists()
+
+
+def test_the_branched_run_is_the_run_from_zero_bit_for_bit(runs):
+    whole, branched = (read_series(runs / name / "timeseries.csv") for name in ("scaled", "scaled-from-rest"))
+    assert list(whole) == list(branched)
+    for column in whole:
+        assert np.array_equal(np.asarray(whole[column]), np.asarray(branched[column]), equal_nan=True), column
+    g = np.asarray(branched["gradient"])
+    assert g[0] == 0.0 and g[-1] == 2.0  # the rest, then the scaled ramp
+    log = (runs / "scaled-from-rest" / "run.log").read_text()
+    assert "started at the end of the rest" in log and f"resumed from t = {REST:g} s" in log  # not run again
+
+
+def test_a_scenario_that_differs_in_more_than_its_ramp_is_refused(runs, capsys):
+    other = _scenario(runs, SCALED).read_text().replace("friction = 0.5\nwall_friction",
+                                                         "friction = 0.4\nwall_friction")
+    path = runs / "scaled-other.toml"
+    path.write_text(other)
+    code = main(["run", str(path), "-o", str(runs / "refused"), "--from-rest", str(runs / "physical"),
+                 "--no-progress", "--no-report"])
+    err = capsys.readouterr().err
+    assert code == 2 and "dem.friction" in err and "only the ramp after the rest may differ" in err
+    assert not (runs / "refused" / "checkpoint.h5").exists()
+
+
+def test_a_source_without_a_rest_checkpoint_is_refused(runs, capsys):
+    code = main(["run", str(_scenario(runs, SCALED)), "-o", str(runs / "refused2"), "--from-rest",
+                 str(runs / "nowhere"), "--no-progress", "--no-report"])
+    assert code == 2 and REST_CHECKPOINT_FILE in capsys.readouterr().err
