@@ -118,7 +118,7 @@ FINISHED = SCENARIOS / "finished"
 #: what a study keeps between sessions (``--save-state``, committed; runs/ is not): per
 #: packing and run folder, the files that resume it
 STATE = SCENARIOS / "state"
-STATE_FILES = ("specimen.h5", "packing.checkpoint.h5", "checkpoint.h5", "timeseries.csv",
+STATE_FILES = ("specimen.h5", "packing.checkpoint.h5", "checkpoint.h5", "rest.checkpoint.h5", "timeseries.csv",
                "summary.json", "run.log", "scenario.toml", "scenario.resolved.toml")
 
 
@@ -188,10 +188,13 @@ def write_scenarios(duration: float) -> dict[str, Path]:
 
 
 def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None, *,
-                pack: bool = True) -> dict | None:
+                pack: bool = True, from_rest: str | None = None) -> dict | None:
     """Pack (once, under ``specimen_key``, default the variant's name) and run, or resume,
     one variant; its summary, or None if it stopped. With ``pack=False`` a variant whose
-    specimen is not packed yet waits for it (another variant packs it)."""
+    specimen is not packed yet waits for it (another variant packs it). With ``from_rest``
+    (a variant's name) a variant not started yet starts at the end of that variant's rest
+    (``erodem run --from-rest``: the same run, without repeating the rest), and waits for it
+    until that variant's run has kept its rest checkpoint."""
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
     from erodem.simulation.build import obtain_specimen
@@ -217,6 +220,15 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
             print(f"{name}: packing stopped: {err}", flush=True)
             return None
         print(f"{name}: packed in {time.perf_counter() - t0:.0f} s", flush=True)
+    if from_rest is not None and not (run_dir / "checkpoint.h5").exists():
+        from erodem.simulation.branch import branch_from_rest
+        from erodem.simulation.driver import REST_CHECKPOINT_FILE
+
+        if not (RUNS / from_rest / REST_CHECKPOINT_FILE).exists():
+            print(f"{name}: waits for the end of {from_rest}'s rest (its {REST_CHECKPOINT_FILE})", flush=True)
+            return None
+        rest = branch_from_rest(scenario, RUNS / from_rest, run_dir)
+        print(f"{name}: starts at the end of {from_rest}'s rest (t = {rest:g} s)", flush=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not (run_dir / "specimen.h5").exists():
         shutil.copyfile(packed / "specimen.h5", run_dir / "specimen.h5")
@@ -583,7 +595,7 @@ def main(argv=None) -> int:
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
         for name in args.only or VARIANTS:
             if name in EXPERIMENT_SCALED:
-                run_variant(name, paths[name], "experiment", pack=False)
+                run_variant(name, paths[name], "experiment", pack=False, from_rest="experiment")
             else:
                 run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
     if args.extract:
