@@ -453,24 +453,15 @@ def _running(name: str) -> bool:
 
 
 def experiment_section() -> list[str]:
-    """Part (b)'s row: erodem's predicted gradients with their brackets, beside the experiment's
-    0.38, the seed model's 4.0 / 10 and the element's own Terzaghi and Skempton-Brogan gradients;
-    then the step table (outlet velocity against gradient, the seed's Fig. 13 as numbers)."""
+    """Part (b)'s row and (c)'s on the same specimen: erodem's predicted gradients with their
+    brackets, beside the experiment's 0.38, the seed model's 4.0 / 10 and the element's own
+    Terzaghi and Skempton-Brogan gradients; what the rest did; then each run's step table
+    (outlet velocity against gradient, the seed's Fig. 13 as numbers)."""
     import numpy as np
 
     from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
-    series = _series("experiment")
-    if series is None:
-        return ["The experiment's element has not run yet.", ""]
-    s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
-    if _running("experiment"):
-        return [f"The experiment's element is running: its series reaches t = {s['time'][-1]:.3g} s, "
-                f"in the step at i = {s['gradient'][-1]:g} (run.log in runs/soil-element/experiment/). "
-                "Its gradients are read when it has run one step past its failure.", ""]
-    c = conclude(s)
-    gradients = ""
     specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
     if specimen.exists():
         from erodem.specimen.io import load_specimen
@@ -480,18 +471,39 @@ def experiment_section() -> list[str]:
         gradients = f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} (alpha {part['alpha']:.3f})"
     else:
         gradients = "(specimen not here) | "
-    out = ["| | initiation | skeleton deformation (failure) | experiment | seed model / 10 | "
-           "Terzaghi at the element's n | Skempton-Brogan |",
-           "|---|---|---|---|---|---|---|",
-           f"| erodem, periodic 30 x 30 x 60 mm, simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "
-           f"{c.skeleton_deformation.describe()} | {EXPERIMENT_FAILURE_GRADIENT:g} | "
-           f"{SEED_MODEL_GRADIENT / SEED_GRADIENT_FACTOR:g} | {gradients} |", "",
-           "| i | stage | fines lost in the step [%] | outlet velocity [m/s] | Darcy line [m/s] | "
-           "mean porosity change |", "|---|---|---|---|---|---|"]
-    for st in c.steps:
-        out.append(f"| {st.gradient:g} | {st.stage} | {st.fine_loss_percent:.3g} | {st.outlet_velocity:.3g} | "
-                   f"{st.darcy_velocity:.3g} | {st.porosity_change:+.4f} |")
-    return out + [""]
+    rows = ["| run | initiation | skeleton deformation (failure) | experiment | seed model / 10 | "
+            "Terzaghi at the element's n | Skempton-Brogan |",
+            "|---|---|---|---|---|---|---|"]
+    notes, tables = [], []
+    for name in list(EXPERIMENT) + list(EXPERIMENT_SCALED):
+        label = SCALED_NAMES.get(name, "the physical ramp: i = 0.1, 0.2, ... 0.1 s each")
+        series = _series(name)
+        if series is None:
+            rows.append(f"| {name} ({label}) | not run yet | | | | | |")
+            continue
+        s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
+        if _running(name):
+            where = ("at the rest (i = 0)" if s["gradient"][-1] == 0.0
+                     else f"in the step at i = {s['gradient'][-1]:g}")
+            rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where} | | | | | |")
+            continue
+        c = conclude(s)
+        rows.append(f"| {name} ({label}), simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "
+                    f"{c.skeleton_deformation.describe()} | {EXPERIMENT_FAILURE_GRADIENT:g} | "
+                    f"{SEED_MODEL_GRADIENT / SEED_GRADIENT_FACTOR:g} | {gradients} |")
+        if c.rest is not None:
+            r = c.rest
+            notes.append(f"- {name}'s rest (i = 0, {r.duration_s:.3g} s): the tracked fines at a mean "
+                         f"{r.mean_fine_speed * 1e3:.2g} mm/s, {r.end_fine_speed * 1e3:.2g} mm/s at its end; "
+                         f"the outlet velocity {r.outlet_velocity * 1e3:.2g} mm/s at its end; the skeleton "
+                         f"porosity {r.porosity_change:+.4f}; fines lost {r.fine_loss_percent:.3g} %.")
+        tables += [f"{name}:", "", "| i | stage | fines lost in the step [%] | outlet velocity [m/s] | "
+                   "Darcy line [m/s] | porosity change from the ramp's start |", "|---|---|---|---|---|---|"]
+        for st in c.steps:
+            tables.append(f"| {st.gradient:g} | {st.stage} | {st.fine_loss_percent:.3g} | "
+                          f"{st.outlet_velocity:.3g} | {st.darcy_velocity:.3g} | {st.porosity_change:+.4f} |")
+        tables.append("")
+    return rows + [""] + (notes + [""] if notes else []) + tables
 
 
 def write_outlet_figure() -> Path | None:
@@ -507,7 +519,7 @@ def write_outlet_figure() -> Path | None:
     from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
-    found = [(n, _series(n)) for n in list(PERIODIC) + list(EXPERIMENT)]
+    found = [(n, _series(n)) for n in list(PERIODIC) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)]
     found = [(n, p) for n, p in found if p is not None and not _running(n)]
     if not found:
         return None
@@ -520,11 +532,12 @@ def write_outlet_figure() -> Path | None:
         ax.plot(g, v, "o-", label="outlet velocity, end of step")
         ax.plot(g, [st.darcy_velocity for st in c.steps], "k--", lw=0.8, label="Darcy line (first 2 steps)")
         ax.plot(g, v[0] / g[0] * g, "k:", lw=0.8, label="Darcy line (first step)")
-        if name in EXPERIMENT:
+        if name in EXPERIMENT or name in EXPERIMENT_SCALED:
             ax.axvline(EXPERIMENT_FAILURE_GRADIENT, color="r", lw=0.8, label="experiment's failure, 0.38")
         if c.skeleton_deformation.gradient is not None:
             ax.axvline(c.skeleton_deformation.gradient, color="0.5", ls=":", label="skeleton deformation")
-        ax.set_yscale("log")
+        if np.all(v > 0.0):  # a settling that drags the water down reads below zero: linear then
+            ax.set_yscale("log")
         ax.set_title(name)
         ax.set_xlabel("hydraulic gradient i [-]")
         ax.set_ylabel("outlet velocity [m/s]")
