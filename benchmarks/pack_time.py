@@ -15,9 +15,16 @@ protocols); ``--max-wall S`` stops a specimen after S seconds of cycling and pri
 stage rates measured so far (steps per second by stage), to project a long packing
 from a bounded run.
 
+``--skeleton-ratio`` also reads, at every check, the unbalanced-force ratio of the skeleton
+alone (the coarsest fraction, :func:`erodem.specimen.measure.unbalanced_force_ratio_by_fraction`)
+and prints, per stage, the first step at which it was below the packing's tolerance: how many
+steps a rest criterion on the skeleton would have ended the stage at (issue 24's lever "a
+skeleton-based rest criterion"; a projection: a stage ended sooner hands the next another
+state, and the fines' share of the ratio is not looked at).
+
 usage: python benchmarks/pack_time.py [--cases test-model,prototype] [--threads 2]
                                       [--preparation settled|confined] [--max-wall S]
-                                      [--set key=value ...] [--live] [-o DIR]
+                                      [--set key=value ...] [--live] [--skeleton-ratio] [-o DIR]
 """
 
 from __future__ import annotations
@@ -58,10 +65,13 @@ class StageClock:
 
     def __call__(self, ev) -> None:
         now = time.perf_counter() - self.t0
-        if not self.rows or self.rows[-1]["stage"] != ev.stage:
+        # a new stage: another name, gravity or step (the settling's 10, 3.16 and 1 g stages,
+        # the compaction's stiffening stages)
+        key = (ev.stage, ev.gravity_factor, ev.dt)
+        if not self.rows or self.rows[-1]["key"] != key:
             if self.live and self.rows:
                 print(self.line(self.rows[-1]), flush=True)
-            self.rows.append({"stage": ev.stage, "steps0": ev.steps, "time0": ev.time, "wall0": now,
+            self.rows.append({"stage": ev.stage, "key": key, "steps0": ev.steps, "time0": ev.time, "wall0": now,
                               "ratio0": ev.unbalanced_force_ratio})
         row = self.rows[-1]
         row.update(steps=ev.steps, time=ev.time, wall=now, ratio=ev.unbalanced_force_ratio, dt=ev.dt,
@@ -80,6 +90,39 @@ class StageClock:
 
     def table(self) -> str:
         return "\n".join(self.line(r) for r in self.rows)
+
+
+class SkeletonRatio:
+    """Wraps the packing's ratio reading (``measure.equilibrium_ratio``) to record, at each
+    check, the step and the coarsest fraction's own ratio; :meth:`first_below` per stage."""
+
+    def __init__(self):
+        from erodem.specimen import measure
+
+        self.measure = measure
+        self.inner = measure.equilibrium_ratio
+        self.rows: list[tuple[int, float]] = []
+
+    def __enter__(self):
+        def reading(engine, how="mean"):
+            by = self.measure.unbalanced_force_ratio_by_fraction(engine)
+            s = engine.state
+            coarsest = int(s.fraction[int(s.radius.argmax())]) if s.n else 0
+            self.rows.append((int(engine.steps), float(by[coarsest]) if len(by) > coarsest else float("nan")))
+            return self.inner(engine, how)
+
+        self.measure.equilibrium_ratio = reading
+        return self
+
+    def __exit__(self, *exc):
+        self.measure.equilibrium_ratio = self.inner
+
+    def first_below(self, steps0: int, steps1: int, tol: float) -> int | None:
+        """Steps into the stage [steps0, steps1] at which the skeleton's ratio first read below ``tol``."""
+        for step, ratio in self.rows:
+            if steps0 <= step <= steps1 and ratio < tol:
+                return step - steps0
+        return None
 
 
 def warm_up() -> None:
@@ -110,6 +153,8 @@ def main(argv=None) -> int:
                     help="override sample.packing keys")
     ap.add_argument("--no-warm-up", action="store_true")
     ap.add_argument("--live", action="store_true", help="print each stage's row as it ends")
+    ap.add_argument("--skeleton-ratio", action="store_true",
+                    help="also read the skeleton's own ratio at each check (module docstring)")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
     from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
@@ -129,9 +174,14 @@ def main(argv=None) -> int:
                                    preparation=args.preparation or spec.preparation)
         dem = DemSettings.from_scenario(scenario.dem)
         clock = StageClock(args.max_wall, live=args.live)
+        skeleton = SkeletonRatio() if args.skeleton_ratio else None
         t0 = time.perf_counter()
         try:
-            sp = generate(spec, dem=dem, progress=clock)
+            if skeleton is not None:
+                with skeleton:
+                    sp = generate(spec, dem=dem, progress=clock)
+            else:
+                sp = generate(spec, dem=dem, progress=clock)
         except WallBudget:
             wall = time.perf_counter() - t0
             print(f"\n== {name} ({spec.preparation}): stopped after {wall:.1f} s (--max-wall); "
@@ -143,6 +193,19 @@ def main(argv=None) -> int:
         print("  stage rates (from the checks)\n" + clock.table(), flush=True)
         print(f"pack {name}: {sp.state.n:,} grains, {wall:.1f} s wall, {r.threads} threads, "
               f"criterion met: {'yes' if r.converged else 'no'}, porosity {r.porosity:.4f}", flush=True)
+        if skeleton is not None:
+            tol = spec.packing.unbalanced_force_tol
+            total = projected = 0
+            print(f"  the skeleton's own ratio below {tol:g}, per stage (steps into it):")
+            for row in clock.rows:
+                steps = row["steps"] - row["steps0"]
+                first = skeleton.first_below(row["steps0"], row["steps"], tol)
+                total += steps
+                projected += steps if first is None else first
+                print(f"    {row['stage']:<11s} {row['key'][1]:5.3g} g {steps:>9,d} steps; skeleton below {tol:g} "
+                      + ("never" if first is None else f"after {first:,d}"))
+            print(f"  all stages {total:,d} steps; ended at the skeleton's criterion: {projected:,d} "
+                  f"(x{projected / max(total, 1):.2f}, a projection)", flush=True)
         if args.out:
             save_specimen(sp, args.out / f"{name}-{spec.preparation}.specimen.h5")
     return 0
