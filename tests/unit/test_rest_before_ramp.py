@@ -75,7 +75,7 @@ def _series(gradients, migrating_from=None, failing_from=None, rest_rows=ROWS):
     for k, g in enumerate(gradients):
         fails = failing_from is not None and k >= failing_from
         for r in range(ROWS):
-            add(g, PERMEABILITY * g * (1.5 if fails else 1.0),
+            add(g, RAIN_OUTLET + PERMEABILITY * g * (1.5 if fails else 1.0),
                 por + (2 * TH.expansion_porosity * (r + 1) / ROWS if fails else 0.0),
                 2 * TH.coarse_speed if fails else 1e-5,
                 2 * TH.fine_speed if migrating_from is not None and k >= migrating_from else 1e-5)
@@ -94,14 +94,28 @@ def test_the_rain_in_the_rest_is_not_initiation_and_the_steps_are_read_from_its_
     assert (c.skeleton_deformation.status, c.skeleton_deformation.gradient) == (RESOLVED, 0.4)
     # the porosity change is measured from the rest's end: the quiet steps read none of the rest's drift
     assert c.steps[0].porosity_change == pytest.approx(0.0, abs=1e-12)
-    # the Darcy line comes from the steps, not from the rest's downflow
-    assert c.steps[1].darcy_velocity == pytest.approx(PERMEABILITY * 0.2)
+    # the Darcy line: the settling's flow as its offset, the gradient's permeability as its slope
+    assert c.steps[1].darcy_velocity == pytest.approx(RAIN_OUTLET + PERMEABILITY * 0.2)
     rest = c.rest
     assert rest.duration_s == pytest.approx(0.09)
     assert rest.outlet_velocity == RAIN_OUTLET and rest.end_fine_speed == RAIN_SPEED
     assert rest.porosity_change == pytest.approx(RAIN_POROSITY)
     fields = c.summary_fields()
     assert fields["rest"]["outlet_velocity"] == RAIN_OUTLET and len(fields["stages"]) == len(RAMP)
+
+
+def test_the_darcy_line_through_the_rests_end_has_the_gradients_slope():
+    """The experiment element's numbers: the settling's flow at i = 0, −1.9 mm/s, and its
+    permeability, 4.2 mm/s per unit gradient (docs/soil-element.md)."""
+    from erodem.report.critical import darcy_line_with_offset
+
+    settling, k_element = -1.9e-3, 4.2e-3
+    g = np.array([0.1, 0.2])
+    v = settling + k_element * g
+    k, a = darcy_line_with_offset(g, v, settling)
+    assert k == pytest.approx(k_element) and a == pytest.approx(settling)
+    # forced through the origin, the same two steps read a line of the wrong sign
+    assert np.sum(g * v) / np.sum(g * g) < 0.0
 
 
 def test_without_the_rest_the_same_rain_reads_as_initiation_below_the_first_step():

@@ -26,8 +26,13 @@ All thresholds are explicit fields of :class:`StageThresholds`.
 A leading hold at i = 0 (the rest of a ``"steps"`` load, ``loading.gradient.rest``) is not
 a step: no gradient acts there, so no critical gradient can lie in it. The steps are read
 from its end: their porosity change from the porosity at the rest's end, the first step's
-fine loss from the loss there, the Darcy trend from the steps after it. What the rest did
-(the settling of a specimen packed not at rest) is :attr:`Conclusion.rest`.
+fine loss from the loss there. The Darcy trend is then fitted with an intercept through the
+rest's end velocity and the first steps' (:func:`darcy_line_with_offset`): a specimen still
+settling when the ramp starts drags the water down, an offset to the gradient's flow (the
+experiment's element: −1.9 mm/s at i = 0, against 0.42 mm/s of Darcy flow at i = 0.1,
+docs/soil-element.md), and a line forced through the origin would slope the wrong way; the
+departure is measured against the gradient's part of the trend, k i. What the rest did is
+:attr:`Conclusion.rest`.
 
 A gradient step only brackets a critical gradient: if the event first shows at step k > 0,
 the critical gradient lies between the last step without it, ``g[k-1]``, and the first
@@ -258,11 +263,15 @@ def _classify(series, th):
                            _finite_mean(fine[held]), _finite_mean(coarse[held]),
                            _finite_mean(fine[end:end + 1]), float(outlet[end]), float(por[end] - por[0]))
         por0 = por[end]
-    # Darcy trend through the origin from the first steps' end velocities
+    # Darcy trend from the first steps' end velocities: through the origin, or, after a rest,
+    # through the rest's end as well, with an intercept (module docstring)
     ends = [grp[-1] for grp in groups]
     fit = ends[: max(1, th.darcy_fit_steps)]
     gg, vv = g[fit], outlet[fit]
     k = float(np.sum(gg * vv) / np.sum(gg * gg)) if np.sum(gg * gg) > 0 else 0.0
+    intercept = 0.0
+    if rest is not None and len(fit) > 0:
+        k, intercept = darcy_line_with_offset(gg, vv, rest.outlet_velocity)
     first_step_loss = None
     steps = []
     initiation = critical = None
@@ -275,10 +284,11 @@ def _classify(series, th):
         fspeed = _finite_mean(fine[grp])
         cspeed = _finite_mean(coarse[grp])
         v_end = float(outlet[grp[-1]])
-        v_darcy = k * gi
+        v_darcy = intercept + k * gi
+        v_drive = k * gi  # the part of the trend the gradient drives
         dpor = float(por[grp[-1]] - por0)
         migrating = (loss - first_step_loss > th.fines_rise and len(steps) > 0) or fspeed > th.fine_speed
-        darcy_off = v_darcy > 0 and abs(v_end - v_darcy) / v_darcy > th.darcy_departure
+        darcy_off = v_drive > 0 and abs(v_end - v_darcy) / v_drive > th.darcy_departure
         # SPEC section 8: the skeleton moves and the flow leaves Darcy; a bed that expands
         # has a deformed skeleton, whatever the tracked grains show
         fitted = len(steps) < len(fit)  # a step the trend is fitted on: no departure to tell
@@ -299,6 +309,19 @@ def _classify(series, th):
             critical = len(steps)
         steps.append(StepSummary(gi, loss, fspeed, cspeed, v_end, v_darcy, dpor, stage))
     return steps, initiation, critical, rest
+
+
+def darcy_line_with_offset(gradients, velocities, rest_velocity: float) -> tuple[float, float]:
+    """Least-squares line v = a + k i [m/s] through the rest's end (i = 0, ``rest_velocity``)
+    and the first steps' end velocities; returns (k, a). A specimen at rest gives a ~ 0, the
+    line through the origin; one still settling gives the settling's flow as the offset a
+    (negative while its fines drag the water down), so the slope is the gradient's own."""
+    x = np.concatenate([[0.0], np.asarray(gradients, float)])
+    y = np.concatenate([[float(rest_velocity)], np.asarray(velocities, float)])
+    xm, ym = x.mean(), y.mean()
+    sxx = float(np.sum((x - xm) ** 2))
+    k = float(np.sum((x - xm) * (y - ym)) / sxx) if sxx > 0 else 0.0
+    return k, float(ym - k * xm)
 
 
 def expansion_column(series) -> str:
