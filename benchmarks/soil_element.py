@@ -86,7 +86,7 @@ EXPERIMENT = {"experiment": ROOT / "examples" / "experiment-element.toml"}
 EXPERIMENT_NOREST = "experiment-norest"
 #: the experiment's rest at i = 0 before its ramp [s] (examples/experiment-element.toml), which
 #: the scaled variants keep: the same specimen, settled the same way, under each ramp
-EXPERIMENT_REST_S = 0.2
+EXPERIMENT_REST_S = 0.3
 #: part (c) on the experiment's specimen (the experiment's packing, not packed again), variant
 #: -> its [loading]: the seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x
 #: the physical ramp's Terzaghi 1.27 / 10 ... and 4 x Terzaghi), and the physical ramp with
