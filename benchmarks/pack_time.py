@@ -118,9 +118,10 @@ class SkeletonRatio:
         self.measure.equilibrium_ratio = self.inner
 
     def first_below(self, steps0: int, steps1: int, tol: float) -> int | None:
-        """Steps into the stage [steps0, steps1] at which the skeleton's ratio first read below ``tol``."""
+        """Steps into the stage [steps0, steps1] at which the skeleton's ratio first read below
+        ``tol`` (a ratio of 0, a skeleton held fixed as in the compaction, does not count)."""
         for step, ratio in self.rows:
-            if steps0 <= step <= steps1 and ratio < tol:
+            if steps0 <= step <= steps1 and 0.0 < ratio < tol:  # 0: a held skeleton (no resultant)
                 return step - steps0
         return None
 
