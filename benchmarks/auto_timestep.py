@@ -93,11 +93,9 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
 
-    import numba
 
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     doc = tomllib.loads(args.scenario.read_text())
     dirs = {name: _run(name, d, args.runs, args.specimen) for name, d in _variants(doc).items()}
     from erodem.io.outputs import read_series

@@ -83,15 +83,13 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None)
     args = ap.parse_args(argv)
 
-    import numba
 
     from erodem.config.scenario import parse_scenario_text
     from erodem.simulation import Simulation
 
     if args.threads:
-        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-        prefer_openmp()
-        numba.set_num_threads(args.threads)
+        from erodem.threads import use_threads  # OpenMP first, then the thread count
+        use_threads(args.threads)
     text = SCENARIO.format(specimen=args.specimen.resolve(), dt=args.dt, cell=args.cell, method=args.method,
                            mode=args.mode, interval=args.interval, gradient=args.gradient,
                            duration=args.duration)

@@ -18,7 +18,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from erodem.contact.linear import LinearContactModel  # noqa: E402
@@ -56,9 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=None,
                     help="Verlet skin / smallest diameter (default: the engine's)")
     args = ap.parse_args(argv)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(1)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(1)
     eng = flowing_engine(args.skin)
     eng.run(WARM_STEPS)
     r0 = eng.n_rebuilds

@@ -23,7 +23,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dem_throughput import case_a  # noqa: E402
@@ -41,9 +40,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=None,
                     help="Verlet skin / smallest diameter (default: the engine's)")
     args = ap.parse_args(argv)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(1)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(1)
     eng = case_a(args.skin)
     eng.run(50)
     s, nb, g = eng.state, eng.neighbors, eng.grains

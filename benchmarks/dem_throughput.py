@@ -74,9 +74,8 @@ def case_b(skin_fraction: float | None = None) -> DEMEngine:
 
 def measure(make, threads: int, steps: int, warm: int,
             skin_fraction: float | None = None) -> tuple[float, int, int]:
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(threads)
     engine = make(skin_fraction)
     engine.run(warm)
     r0 = engine.n_rebuilds

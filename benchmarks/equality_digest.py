@@ -27,7 +27,6 @@ import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -53,9 +52,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=("cylinder", "periodic", "coupled"))
     args = ap.parse_args(argv)
     for threads in args.threads:
-        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-        prefer_openmp()
-        numba.set_num_threads(threads)
+        from erodem.threads import use_threads  # OpenMP first, then the thread count
+        use_threads(threads)
         for name, make in (("cylinder", cylinder_bed), ("periodic", periodic_bed)):
             if args.only not in (None, name):
                 continue

@@ -56,7 +56,6 @@ def main(argv=None) -> int:
                     help="E* [Pa] of the packing and the hold (default: the run's, 1e8)")
     args = ap.parse_args(argv)
 
-    import numba
     import numpy as np
 
     from erodem.specimen import (
@@ -78,9 +77,8 @@ def main(argv=None) -> int:
     from erodem.specimen.settling import StageRunner
     from erodem.units import GRAVITY_M_S2
 
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     # the settling under the submerged weight cut short (the pistons keep their budget):
     # what follows is measured here, with the engine in hand
     settle = StageRunner.settle

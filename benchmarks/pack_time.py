@@ -158,9 +158,8 @@ def main(argv=None) -> int:
                     help="also read the skeleton's own ratio at each check (module docstring)")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
     args = ap.parse_args(argv)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     load = os.getloadavg()
     print(f"erodem pack_time: numba {numba.__version__}, {os.cpu_count()} CPUs, {args.threads} "
           f"threads, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}", flush=True)

@@ -27,13 +27,11 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
 
-    import numba
 
     from erodem.specimen import DemSettings, Fraction, Grading, PackingParameters, SampleSpec, generate
 
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     g = Grading([Fraction.single(2e-3, 0.8, "coarse"), Fraction.single(1e-3, 0.2, "fine")])
     print("| damping | seed | converged | steps | settling stages (steps, end) | n | wall [s] |")
     print("|---|---|---|---|---|---|---|")

@@ -39,7 +39,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from erodem.contact.linear import LinearContactModel  # noqa: E402
@@ -128,9 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rebuild-every", type=int, default=40)
     ap.add_argument("--only", choices=("periodic", "cylinder"), default=None)
     args = ap.parse_args(argv)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     makers = {"periodic": periodic_bed, "cylinder": cylinder_bed}
     if args.only:
         makers = {args.only: makers[args.only]}

@@ -33,15 +33,13 @@ SEED = "initiation 2.0, skeleton deformation 4.0; under 1 % lost at i = 1, a ~4 
 
 
 def run(threads: int) -> None:
-    import numba
 
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
     from erodem.simulation.errors import RunError
 
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(threads)
     resume = (RUN / "checkpoint.h5").exists()
     sim = Simulation(load_scenario(SCENARIO), RUN, scenario_text=SCENARIO.read_text(), base_dir=ROOT)
     try:

@@ -144,13 +144,11 @@ def main(argv=None) -> int:
                     help="coupling.drag_update for the windows (default: the scenario's)")
     args = ap.parse_args(argv)
 
-    import numba
 
     from erodem.config.scenario import load_scenario
 
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     sc = load_scenario(args.scenario)
     specimen, specimen_file = _specimen(sc, args.scenario, args.specimen)
     print(f"scenario {args.scenario.name}: {specimen.state.n} grains, DEM step "

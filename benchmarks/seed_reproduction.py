@@ -427,11 +427,9 @@ def main(argv=None) -> int:
         print(variant_section(Path(args.table).name, Path(args.table)))
         return 0
     if not args.report:
-        import numba
 
-        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-        prefer_openmp()
-        numba.set_num_threads(args.threads)
+        from erodem.threads import use_threads  # OpenMP first, then the thread count
+        use_threads(args.threads)
         paths = write_scenarios(args.duration)
         for name, prep, _ in variants(args.only):
             specimen = specimen_for(prep, paths[name], args.threads)

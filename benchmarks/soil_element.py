@@ -600,11 +600,9 @@ def main(argv=None) -> int:
         return 0
     restore_state()
     if not args.report:
-        import numba
 
-        from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-        prefer_openmp()
-        numba.set_num_threads(args.threads)
+        from erodem.threads import use_threads  # OpenMP first, then the thread count
+        use_threads(args.threads)
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
         for name in args.only or VARIANTS:
             if name in EXPERIMENT_SCALED:

@@ -24,7 +24,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 
 LEVERS = ("fast_math", "drag_update")
 
@@ -59,9 +58,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lever", choices=LEVERS, default="fast_math")
     args = ap.parse_args(argv)
     sc = load_scenario(args.scenario) if args.scenario else parse_scenario_text(DEFAULT_SCENARIO)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     models = {"exact": _model(sc, args.specimen, args.threads, args.gradient, None),
               args.lever: _model(sc, args.specimen, args.threads, args.gradient, args.lever)}
     for m in models.values():

@@ -32,7 +32,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -80,9 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gradient", type=float, help="a constant gradient instead of the ramp")
     args = ap.parse_args(argv)
     sc = load_scenario(args.scenario) if args.scenario else parse_scenario_text(DEFAULT_SCENARIO)
-    from erodem.threads import prefer_openmp  # before Numba's first launch fixes its layer
-    prefer_openmp()
-    numba.set_num_threads(args.threads)
+    from erodem.threads import use_threads  # OpenMP first, then the thread count
+    use_threads(args.threads)
     model, _ = build_model(sc, load_specimen(args.specimen))
     model.engine.threads = args.threads
     if args.gradient is not None:

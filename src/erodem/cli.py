@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: workqueue layers in ~100 us (measured on the 2-core machine); the DEM launches two
 #: regions per time step. The command prefers OpenMP for its own process (and the Dask
 #: workers it starts) unless the user chose a layer; importing erodem sets nothing.
+#: the same order as erodem.threads.THREADING_LAYER_PRIORITY (tests/unit/test_threading_layer.py)
 THREADING_LAYER_PRIORITY = "omp tbb workqueue"
 
 

@@ -157,6 +157,13 @@ def prefer_openmp() -> bool:
     return True
 
 
+def use_threads(n: int) -> None:
+    """A script's start: :func:`prefer_openmp` (before Numba's first parallel launch fixes
+    its layer), then ``n`` Numba threads for this process. The benchmarks call it first."""
+    prefer_openmp()
+    numba.set_num_threads(int(n))
+
+
 @numba.njit(parallel=True, cache=True)
 def _launch(out):
     """A parallel loop over ``out`` (float64[:]): starts Numba's threading layer."""

@@ -200,3 +200,11 @@ def test_one_chunk_and_two_agree_to_round_off():
     assert np.max(np.abs(xs - xp)) < 1e-12
     assert np.max(np.abs(vs - vp)) < 1e-9
     assert np.max(np.abs(vs)) > 1e-2  # the contacts moved the bed: the check compares something
+
+
+def test_the_commands_layer_order_is_the_libraries():
+    """cli.py spells the order out (importing erodem.threads would load Numba at `--help`);
+    the two must not drift apart."""
+    from erodem import cli
+
+    assert cli.THREADING_LAYER_PRIORITY.split() == list(T.THREADING_LAYER_PRIORITY)
