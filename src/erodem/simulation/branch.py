@@ -98,8 +98,10 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
     for folder, names in (("snapshots", snapshots), ("vtk", [n for _, _, n in vtk])):
         if names:
             (target / folder).mkdir(exist_ok=True)
-        for name in names:
-            shutil.copyfile(source / folder / name, target / folder / name)
+        for name in names:  # a source resumed elsewhere may lack some: the run goes on without them
+            if (source / folder / name).exists():
+                shutil.copyfile(source / folder / name, target / folder / name)
+    vtk = [(t, kind, name) for t, kind, name in vtk if (target / "vtk" / name).exists()]
     if vtk:
         write_pvd(target / "vtk", [(float(t), kind, target / "vtk" / name) for t, kind, name in vtk])
     stamp = datetime.now().strftime("%Y-%m-%d %H:%M:%S,%f")[:-3]

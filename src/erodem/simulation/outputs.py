@@ -47,6 +47,8 @@ class RunOutputs:
         self.snapshots: list[tuple[float, Path]] = []
         #: (time [s], kind, path) of every VTK file, for the .pvd collections
         self.vtk_entries: list[tuple[float, str, Path]] = []
+        #: snapshot files a resumed run's checkpoint listed but the folder lacked (names)
+        self.missing_snapshots: list[str] = []
         self._series: io.TimeSeriesWriter | None = None
 
     # ------------------------------------------------------------ scenario
@@ -75,7 +77,7 @@ class RunOutputs:
         """Grains, contacts and fluid cells of the model now: HDF5 and VTK, and the .pvd
         collections."""
         eng, s = model.engine, model.engine.state
-        k = len(self.snapshots)
+        k = self._next_snapshot_index()
         nb = eng.neighbors
         i, j = nb.contacts()
         active = nb.half_overlap > 0
@@ -105,6 +107,14 @@ class RunOutputs:
                                         {"edges": edges, "cells": cells})
         self.vtk_entries += [(eng.time, kind, p) for kind, p in written]
         io.write_pvd(self.run_dir / "vtk", self.vtk_entries)
+
+    def _next_snapshot_index(self) -> int:
+        """One past the highest snapshot number written (``snapshot_00003.h5`` -> 4), the
+        missing ones counted: a resumed run's new snapshots never take an old one's name."""
+        names = [p.name for _, p in self.snapshots] + list(self.missing_snapshots)
+        numbers = [int(n[len("snapshot_"):-len(".h5")]) for n in names
+                   if n.startswith("snapshot_") and n.endswith(".h5") and n[len("snapshot_"):-len(".h5")].isdigit()]
+        return max(numbers) + 1 if numbers else len(self.snapshots)
 
     # ------------------------------------------------------------ the end
     def finish(self, summary: dict, scenario_text: str, resolved_toml: str) -> dict:
@@ -139,8 +149,16 @@ class RunOutputs:
         snap_dir, vtk_dir = self.run_dir / "snapshots", self.run_dir / "vtk"
         self.snapshots = [(float(t), snap_dir / name)
                           for t, name in zip(saved["snapshot_times"], saved["snapshot_files"])]
-        missing = [str(p) for _, p in self.snapshots if not p.exists()]
+        # a run resumed elsewhere from its checkpoint and series alone (a study's state kept
+        # between sessions holds no snapshots): the snapshots written before are not here.
+        # The run goes on; run.h5 holds the snapshots there are, and the log names the rest.
+        missing = [p.name for _, p in self.snapshots if not p.exists()]
         if missing:
-            raise ValueError(f"snapshot file(s) {missing} are gone")
+            log.warning("%d snapshot file(s) written before the checkpoint are not in %s (%s): the "
+                        "run goes on, and run.h5 holds only the snapshots there are", len(missing),
+                        snap_dir, ", ".join(missing))
+            self.snapshots = [(t, p) for t, p in self.snapshots if p.exists()]
+        self.missing_snapshots = missing
         self.vtk_entries = [(float(t), str(k), vtk_dir / name) for t, k, name in
-                            zip(saved["vtk_times"], saved["vtk_kinds"], saved["vtk_files"])]
+                            zip(saved["vtk_times"], saved["vtk_kinds"], saved["vtk_files"])
+                            if (vtk_dir / name).exists()]
