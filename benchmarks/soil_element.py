@@ -118,6 +118,8 @@ FINISHED = SCENARIOS / "finished"
 #: what a study keeps between sessions (``--save-state``, committed; runs/ is not): per
 #: packing and run folder, the files that resume it
 STATE = SCENARIOS / "state"
+#: what a finished run keeps while a variant waits to start from its rest (``--from-rest``)
+REST_SOURCE_FILES = ("rest.checkpoint.h5", "timeseries.csv", "scenario.resolved.toml", "summary.json", "run.log")
 STATE_FILES = ("specimen.h5", "packing.checkpoint.h5", "checkpoint.h5", "rest.checkpoint.h5", "timeseries.csv",
                "summary.json", "run.log", "scenario.toml", "scenario.resolved.toml")
 
@@ -227,6 +229,8 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
         if not (RUNS / from_rest / REST_CHECKPOINT_FILE).exists():
             print(f"{name}: waits for the end of {from_rest}'s rest (its {REST_CHECKPOINT_FILE})", flush=True)
             return None
+        if not (RUNS / from_rest / "specimen.h5").exists():  # a restored folder: its copy is the packed one
+            shutil.copyfile(packed / "specimen.h5", RUNS / from_rest / "specimen.h5")
         rest = branch_from_rest(scenario, RUNS / from_rest, run_dir)
         print(f"{name}: starts at the end of {from_rest}'s rest (t = {rest:g} s)", flush=True)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -257,10 +261,17 @@ def save_state() -> list[Path]:
         summary = folder / "summary.json"
         return summary.exists() and json.loads(summary.read_text()).get("status") == "completed"
 
+    # a finished run whose rest another variant has yet to start from keeps what that start
+    # needs (branch_from_rest), and its summary, so that it still reads as finished
+    waiting = [n for n in EXPERIMENT_SCALED if not finished(RUNS / n) and not (RUNS / n / "checkpoint.h5").exists()]
     for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
-        if finished(folder) or (folder.parent == RUNS / "specimens" and finished(RUNS / folder.name)):
+        files = STATE_FILES
+        if folder == RUNS / "experiment" and finished(folder) and waiting and (folder / "rest.checkpoint.h5").exists():
+            files = REST_SOURCE_FILES
+        elif finished(folder) or (folder.parent == RUNS / "specimens" and finished(RUNS / folder.name)
+                                  and not (folder.name == "experiment" and waiting)):
             continue  # finished (a run, or the specimen of a finished run): its extract is kept
-        for name in STATE_FILES:
+        for name in files:
             src = folder / name
             if name == "specimen.h5" and folder.parent == RUNS and src.exists() and any(
                     filecmp.cmp(src, packed, shallow=False)
