@@ -54,7 +54,7 @@ def _what(sc, purpose: str) -> str:
     if purpose == "check":
         purpose = "run" if sc.loading is not None else "pack"
     if purpose == "run":
-        rest = getattr(sc.loading.gradient, "rest", 0.0)
+        rest = sc.loading.rest
         held = f", of which a rest of {rest:g} s at i = 0 first" if rest > 0 else ""
         return (f"valid for erodem run ({sc.name!r}; duration {sc.loading.duration:g} s{held}, "
                 f"DEM step {_step(sc)}, fluid step {sc.fluid_timestep:g} s)")

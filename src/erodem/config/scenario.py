@@ -529,9 +529,14 @@ class Loading(_Section):
                           "(0: at the end of that step); none: run the whole duration. Only with "
                           "gradient.kind = \"steps\" (docs/outputs.md, \"Ending a ramp at the failure\")")
 
+    @property
+    def rest(self) -> float:
+        """The hold at i = 0 before the ramp [s] (``gradient.rest``; 0 for a constant or tabled load)."""
+        return float(getattr(self.gradient, "rest", 0.0))
+
     @model_validator(mode="after")
     def _rest_within_duration(self):
-        rest = getattr(self.gradient, "rest", 0.0)
+        rest = self.rest
         if rest >= self.duration:
             raise ValueError(f"gradient.rest = {rest:g} s: the hold at i = 0 must end before the run "
                              f"does (loading.duration = {self.duration:g} s, which includes the rest)")

@@ -67,7 +67,7 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
     from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE, SERIES_FILE
 
     source, target = Path(source_dir), Path(target_dir)
-    rest = getattr(scenario.loading.gradient, "rest", 0.0) if scenario.loading is not None else 0.0
+    rest = scenario.loading.rest if scenario.loading is not None else 0.0
     if rest <= 0.0:
         raise RunFolderError("--from-rest: this scenario has no rest (loading.gradient.rest = 0): "
                              "there is nothing to start from")

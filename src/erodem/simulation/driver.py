@@ -153,7 +153,7 @@ class Simulation:
         """Specimen, DEM engine, fluid grid and solver, coupled model; returns the model."""
         specimen = obtain_specimen(self.scenario, self.run_dir, self.base_dir, self.given_specimen)
         loading = self.scenario.loading
-        warn_if_not_at_rest(specimen, getattr(loading.gradient, "rest", 0.0) if loading is not None else 0.0)
+        warn_if_not_at_rest(specimen, loading.rest if loading is not None else 0.0)
         self.stress_record = specimen_stress_record(specimen)  # before the run moves the grains
         self.model, self.geometry = build_model(self.scenario, specimen)
         self.specimen = specimen
@@ -271,7 +271,7 @@ class Simulation:
                 watch.step_ended(applied)
             return watch.reached is not None
 
-        rest = getattr(sc.loading.gradient, "rest", 0.0)
+        rest = sc.loading.rest
         rest_exchanges = exchange_count(rest, dt_f) if rest > 0.0 else None
         if rest_exchanges is not None and not schedules["checkpoints"].fires_at(rest_exchanges):
             log.info("the rest's end (t = %g s) is not a checkpoint time (output.checkpoint_interval = %g s): "
