@@ -99,9 +99,22 @@ EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1
                      "experiment-hold2": {"gradient": {"kind": "steps", "start": 0.1, "step": 0.1, "period": 0.2,
                                                        "rest": EXPERIMENT_REST_S},
                                           "duration": round(EXPERIMENT_REST_S + 2.6, 9), "stop_after_failure": 1}}
+#: the experiment's rest continued at i = 0 for the physical ramp's first five steps: the
+#: settling's own flow, measured. The rest leaves its fines raining through the skeleton (the
+#: outlet at -0.68 mm/s after 0.195 s, the decay slowing: fitted as -0.58 mm/s plus a
+#: 0.07 s exponential, or as t^-0.5), so the offset a Darcy line fits through the rest's end
+#: is still drifting during the steps. By superposition (the first run's k, READING.md) the
+#: gradient's own flow at a step's end is the experiment's outlet velocity less this run's at
+#: the same time: the seed's Fig. 13 with the settling taken out (experiment_section)
+EXPERIMENT_STILL = {"experiment-still": {"gradient": {"kind": "steps", "start": 0.0, "step": 0.0, "period": 0.1,
+                                                       "rest": EXPERIMENT_REST_S},
+                                          "duration": round(EXPERIMENT_REST_S + 0.5, 9)}}
+#: the variants that start at the end of the experiment's rest
+EXPERIMENT_BRANCHES = EXPERIMENT_SCALED | EXPERIMENT_STILL
 #: what each scaled variant's name says after the experiment's
 SCALED_NAMES = {"experiment-x10": "the seed's ramp x 10: i = 1, 2, ... 0.1 s each",
-                "experiment-hold2": "the physical ramp with twice the hold: i = 0.1, 0.2, ... 0.2 s each"}
+                "experiment-hold2": "the physical ramp with twice the hold: i = 0.1, 0.2, ... 0.2 s each",
+                "experiment-still": "the rest continued at i = 0: the settling's own flow"}
 #: the experiment's failure (the seed's laboratory column: a sudden sand boil, the piezometers
 #: dropping, the outflow leaving Darcy's line) and the seed model's critical gradient, which
 #: it read at 10x the physical gradients (SEED_GRADIENT_FACTOR)
@@ -109,7 +122,8 @@ EXPERIMENT_FAILURE_GRADIENT = 0.38
 SEED_MODEL_GRADIENT = 4.0
 SEED_GRADIENT_FACTOR = 10.0
 #: every variant, in the order a plain call runs them
-VARIANTS = list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)
+VARIANTS = (list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)
+            + list(EXPERIMENT_STILL))
 FIGURES = ROOT / "docs" / "figures" / "soil-element"
 #: what the report keeps of a run whose folder it has (its specimen line and its section),
 #: committed, so a report written in a checkout without the finished run's folder (runs/ is
@@ -165,13 +179,14 @@ def write_scenarios(duration: float) -> dict[str, Path]:
 
     SCENARIOS.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, loading in EXPERIMENT_SCALED.items():
+    for name, loading in EXPERIMENT_BRANCHES.items():
         path = SCENARIOS / f"{name}.toml"
         if not path.exists():
             doc = tomllib.loads(EXPERIMENT["experiment"].read_text())
             doc["name"] = doc["name"].split(", physical ramp")[0] + ", " + SCALED_NAMES[name]
             doc["loading"] = loading
-            path.write_text("# issue 23 (c): written by benchmarks/soil_element.py; run it there. The experiment's\n"
+            part = "(b)" if name in EXPERIMENT_STILL else "(c)"
+            path.write_text(f"# issue 23 {part}: written by benchmarks/soil_element.py; run it there. The experiment's\n"
                             f"# specimen under {SCALED_NAMES[name].split(':')[0]}.\n" + dumps(doc))
         paths[name] = path
     for name, sizes in PROTOTYPE.items():
@@ -263,7 +278,7 @@ def save_state() -> list[Path]:
 
     # a finished run whose rest another variant has yet to start from keeps what that start
     # needs (branch_from_rest), and its summary, so that it still reads as finished
-    waiting = [n for n in EXPERIMENT_SCALED if not finished(RUNS / n) and not (RUNS / n / "checkpoint.h5").exists()]
+    waiting = [n for n in EXPERIMENT_BRANCHES if not finished(RUNS / n) and not (RUNS / n / "checkpoint.h5").exists()]
     for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
         files = STATE_FILES
         if folder == RUNS / "experiment" and finished(folder) and waiting and (folder / "rest.checkpoint.h5").exists():
@@ -514,7 +529,43 @@ def experiment_section() -> list[str]:
             tables.append(f"| {st.gradient:g} | {st.stage} | {st.fine_loss_percent:.3g} | "
                           f"{st.outlet_velocity:.3g} | {st.darcy_velocity:.3g} | {st.porosity_change:+.4f} |")
         tables.append("")
-    return rows + [""] + (notes + [""] if notes else []) + tables
+    return rows + [""] + (notes + [""] if notes else []) + tables + superposition_section()
+
+
+def superposition_section() -> list[str]:
+    """The experiment's steps with the settling taken out: at each step's end, its outlet
+    velocity less experiment-still's at the same time (the rest continued at i = 0), the
+    gradient's own flow, and that over i, the element's permeability step by step (a line
+    through the origin: Darcy's; rising: the pores opening)."""
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+
+    exp, still = _series("experiment"), _series("experiment-still")
+    if exp is None or still is None:
+        return []
+    e = {k: np.asarray(v, float) for k, v in read_series(exp).items()}
+    z = {k: np.asarray(v, float) for k, v in read_series(still).items()}
+    out = ["The experiment's steps with the settling's flow taken out (superposition): at each step's "
+           "end, its outlet velocity less `experiment-still`'s at the same time, the rest continued at "
+           "i = 0 (the gradient's own flow), and that over i (the element's permeability, per unit "
+           "gradient):", "",
+           "| i | t [s] | outlet velocity [mm/s] | at i = 0, same t [mm/s] | the gradient's flow [mm/s] | "
+           "per unit gradient [mm/s] |", "|---|---|---|---|---|---|"]
+    g = e["gradient"]
+    ends = np.flatnonzero(np.diff(g) != 0).tolist() + [g.size - 1]
+    shown = 0
+    for end in ends:
+        if g[end] == 0.0:
+            continue  # the rest
+        j = int(np.searchsorted(z["time"], e["time"][end] * (1.0 + 1e-9), side="right")) - 1
+        if j < 0 or abs(z["time"][j] - e["time"][end]) > 1e-6:
+            break  # the still run has not got there (yet)
+        flow = e["outlet_velocity"][end] - z["outlet_velocity"][j]
+        out.append(f"| {g[end]:g} | {e['time'][end]:.3g} | {e['outlet_velocity'][end] * 1e3:.3g} | "
+                   f"{z['outlet_velocity'][j] * 1e3:.3g} | {flow * 1e3:.3g} | {flow / g[end] * 1e3:.3g} |")
+        shown += 1
+    return out + [""] if shown else []
 
 
 def write_outlet_figure() -> Path | None:
@@ -616,7 +667,7 @@ def main(argv=None) -> int:
         use_threads(args.threads)
         paths = write_scenarios(DURATION_S) | SCALING | EXPERIMENT
         for name in args.only or VARIANTS:
-            if name in EXPERIMENT_SCALED:
+            if name in EXPERIMENT_BRANCHES:
                 run_variant(name, paths[name], "experiment", pack=False, from_rest="experiment")
             else:
                 run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)

@@ -6,6 +6,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,3 +75,54 @@ def test_the_scaled_experiment_changes_only_its_ramp(name):
     else:  # the same gradients, each held twice as long, to the same last gradient
         assert loading["gradient"]["period"] == pytest.approx(2 * physical["gradient"]["period"])
         assert loading["duration"] - rest == pytest.approx(2 * (physical["duration"] - rest))
+
+
+def test_the_still_twin_is_the_experiments_rest_continued_at_zero_gradient():
+    """experiment-still starts at the experiment's rest's end (the same specimen and everything
+    else) and holds i = 0 for the physical ramp's first five steps: its outlet velocity is the
+    settling's own flow that the experiment's steps are read against."""
+    from erodem.simulation.branch import ramp_only_differences
+
+    path = soil_element.SCENARIOS / "experiment-still.toml"
+    scenario = load_scenario(path)
+    base = soil_element.EXPERIMENT["experiment"]
+    assert _differing(_doc(base), _doc(path)) == {"name", "loading.gradient.start", "loading.gradient.step",
+                                                  "loading.duration", "loading.stop_after_failure"}
+    assert scenario.loading.rest == soil_element.EXPERIMENT_REST_S
+    physical = _doc(base)["loading"]["gradient"]
+    assert scenario.loading.duration == pytest.approx(soil_element.EXPERIMENT_REST_S + 5 * physical["period"])
+    # i = 0 all through, so the run's conclusion reads all of it as a rest
+    times = np.linspace(0.0, scenario.loading.duration, 81)
+    from erodem.schedules import GradientSchedule
+
+    schedule = GradientSchedule.from_config(scenario.loading.gradient)
+    assert all(schedule(t) == 0.0 for t in times)
+    # and it may start where the experiment's rest ends (--from-rest)
+    assert ramp_only_differences(load_scenario(base).to_toml(), scenario.to_toml()) == []
+
+
+def _write_series(path: Path, rows: dict[str, np.ndarray]) -> None:
+    cols = list(rows)
+    lines = [",".join(cols)] + [",".join(repr(float(rows[c][i])) for c in cols) for i in range(len(rows[cols[0]]))]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_the_superposition_table_takes_the_still_runs_flow_out_of_each_step(tmp_path, monkeypatch):
+    """Synthetic series: a settling flow decaying as -0.6 exp(-t / 0.2) mm/s in both runs, plus
+    k i with k = 4 mm/s in the experiment's steps; the table gives back k at each step's end,
+    and stops where the still run has not got yet."""
+    dt, rest, period = 1e-3, 0.3, 0.1
+    t = np.round(np.arange(1, 701) * dt, 9)
+    g = np.where(t <= rest + 1e-12, 0.0, np.round(0.1 * np.ceil(np.round((t - rest) / period, 9)), 9))
+    settle = -0.6e-3 * np.exp(-t / 0.2)
+    k = 4e-3
+    _write_series(tmp_path / "experiment.csv", {"time": t, "gradient": g, "outlet_velocity": settle + k * g})
+    z = t <= 0.55  # the still run is behind: its series ends at 0.55 s
+    _write_series(tmp_path / "still.csv", {"time": t[z], "gradient": 0 * t[z], "outlet_velocity": settle[z]})
+    monkeypatch.setattr(soil_element, "_series", lambda name: tmp_path / {"experiment": "experiment.csv",
+                                                                         "experiment-still": "still.csv"}[name])
+    rows = [r for r in soil_element.superposition_section() if r.startswith("| 0.")]
+    assert [r.split(" | ")[0] for r in rows] == ["| 0.1", "| 0.2"]  # 0.3 ends at 0.6 s, past the still's end
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[5]) == pytest.approx(k * 1e3, rel=1e-2)  # mm/s per unit gradient
