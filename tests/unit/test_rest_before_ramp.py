@@ -153,3 +153,14 @@ def test_the_checkpoint_schedule_says_whether_the_rest_ends_at_one_of_its_firing
     every = TimeInterval(0.01, 2e-5)  # the experiment's checkpoints: every 500 exchanges
     assert every.fires_at(10_000) and every.fires_at(0) and not every.fires_at(10_001)
     assert not TimeInterval(0.03, 2e-5).fires_at(10_000)  # 0.2 s is no multiple of 0.03 s
+
+
+def test_a_ramp_from_zero_reads_as_a_rest_of_one_period_then_the_steps():
+    """docs/outputs.md: a "steps" ramp with start = 0 and no rest gives the same gradients as a
+    rest of one period before the ramp from i = step, so its conclusion reads the first step as
+    the rest (its leading rows at i = 0)."""
+    from_zero = GradientSchedule("steps", (0.0, 0.1, 0.1, 0.0))
+    rested = GradientSchedule("steps", (0.1, 0.1, 0.1, 0.1))
+    times = np.round(np.arange(0, 600) * 1e-3, 9)
+    assert [from_zero(t) for t in times] == pytest.approx([rested(t) for t in times], abs=1e-12)
+    assert from_zero(0.05) == 0.0 and from_zero(0.15) == pytest.approx(0.1)

@@ -318,10 +318,10 @@ def darcy_line_with_offset(gradients, velocities, rest_velocity: float) -> tuple
     (negative while its fines drag the water down), so the slope is the gradient's own."""
     x = np.concatenate([[0.0], np.asarray(gradients, float)])
     y = np.concatenate([[float(rest_velocity)], np.asarray(velocities, float)])
-    xm, ym = x.mean(), y.mean()
-    sxx = float(np.sum((x - xm) ** 2))
-    k = float(np.sum((x - xm) * (y - ym)) / sxx) if sxx > 0 else 0.0
-    return k, float(ym - k * xm)
+    if not np.any(x > 0.0):  # no step with a gradient: no slope to fit, the rest's flow alone
+        return 0.0, float(np.mean(y))
+    k, a = np.polyfit(x, y, 1)
+    return float(k), float(a)
 
 
 def expansion_column(series) -> str:

@@ -35,6 +35,9 @@ RAMP_KEYS = ("name", "loading.duration", "loading.stop_after_failure", "loading.
 
 
 def _flat(doc: dict, prefix: str = "") -> dict:
+    """Every leaf of a TOML document by its dotted key, tables of a tagged union included
+    (``loading.gradient.start``): unlike :func:`erodem.sweep.keys.flatten`, which keeps a
+    union's table whole (an override replaces it wholesale), a ramp differs here key by key."""
     out = {}
     for key, value in doc.items():
         dotted = f"{prefix}{key}"
@@ -58,10 +61,8 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
     there. Returns the rest's duration [s]. Refused (:class:`RunFolderError`) where the source
     kept no rest checkpoint, or where ``scenario`` differs from the source's in more than its ramp.
     """
-    import h5py
-
     from erodem.io.outputs import write_pvd
-    from erodem.simulation.checkpoint import check_checkpoint
+    from erodem.simulation.checkpoint import check_checkpoint, read_checkpoint_part
     from erodem.simulation.driver import (CHECKPOINT_FILE, REST_CHECKPOINT_FILE, SPECIMEN_FILE,
                                           describe_run)
     from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE, SERIES_FILE
@@ -90,11 +91,9 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
     # the series (the resumed run keeps its rows up to the checkpoint's time, drops the rest)
     shutil.copyfile(source / SERIES_FILE, target / SERIES_FILE)
     # the rest's snapshots and VTK files, as the checkpoint lists them, and their collections
-    with h5py.File(kept, "r") as f:
-        listed = f["outputs"]
-        snapshots = [_name(v) for v in listed["snapshot_files"][()]]
-        vtk = list(zip(listed["vtk_times"][()], (_name(v) for v in listed["vtk_kinds"][()]),
-                       (_name(v) for v in listed["vtk_files"][()])))
+    listed = read_checkpoint_part(kept, "outputs")  # RunOutputs.checkpoint_state's lists
+    snapshots = list(listed["snapshot_files"])
+    vtk = list(zip(listed["vtk_times"], listed["vtk_kinds"], listed["vtk_files"]))
     for folder, names in (("snapshots", snapshots), ("vtk", [n for _, _, n in vtk])):
         if names:
             (target / folder).mkdir(exist_ok=True)
@@ -109,7 +108,3 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
         log_file.write(f"{stamp} INFO started at the end of the rest (t = {rest:g} s) of the run in "
                        f"{source.resolve()}: its specimen, checkpoint, series and snapshots up to there\n")
     return rest
-
-
-def _name(value) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)

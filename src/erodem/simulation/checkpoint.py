@@ -105,6 +105,21 @@ def load_checkpoint(path: str | Path, parts: Mapping[str, Stateful]) -> float:
     return time
 
 
+def read_checkpoint_part(path: str | Path, name: str) -> dict:
+    """One part of the checkpoint ``path`` as its object saved it (``"outputs"``: the run's
+    snapshot and VTK file lists), without restoring anything; a file that cannot be resumed
+    from, or has no such part, raises :class:`CheckpointError`."""
+    path = Path(path)
+    check_checkpoint(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if name not in f:
+                raise CheckpointError(f"checkpoint {path}: no {name} part")
+            return read_tree(f[name])
+    except (OSError, KeyError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {path}: cannot be read ({_first_line(err)})") from None
+
+
 def _first_line(err: Exception) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__
