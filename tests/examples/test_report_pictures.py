@@ -4,7 +4,6 @@ boundary; the geometry they need is recorded in summary.json; a periodic cell is
 without walls."""
 
 import json
-import types
 
 import matplotlib
 

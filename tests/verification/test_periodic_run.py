@@ -107,7 +107,7 @@ def test_terzaghi_heave_in_the_periodic_cell(ratio, friction):
 
 # ----------------------------------------------------------------------------- restart
 RUN_W, RUN_H = 0.010, 0.008
-RUN_SCENARIO = f'''
+RUN_SCENARIO = '''
 name = "periodic restart"
 seed = 2
 [sample]
@@ -122,7 +122,7 @@ headroom = 0.004
 [coupling]
 interval = 100
 [loading]
-gradient = {{ kind = "constant", value = 3.0 }}
+gradient = { kind = "constant", value = 3.0 }
 duration = 3e-3
 [output]
 interval = 2e-4

@@ -259,7 +259,6 @@ def displacement_figure(path: Path, snaps: list[tuple[float, Snapshot]], geometr
                         section: Section) -> Path:
     """The section at the end of each step (``snaps``: (gradient, snapshot)), coloured by the
     displacement since the ramp began [mm], one scale for all."""
-    import matplotlib.pyplot as plt
 
     fig, axes = _panels(len(snaps), section)
     mags = [1e3 * np.linalg.norm(s.displacement[section.inside(s)], axis=1) for _, s in snaps]
@@ -299,7 +298,6 @@ def force_network_figure(path: Path, snaps: list[tuple[str, Snapshot]], geometry
                          section: Section) -> Path:
     """The contact-force network in the slab at each step boundary (``snaps``: (title,
     snapshot)); width and colour proportional to the normal force, one scale for all."""
-    import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
     fig, axes = _panels(len(snaps), section)
