@@ -17,12 +17,12 @@ PHYSICAL = "start = 0.1, step = 0.1"
 SCALED = "start = 1.0, step = 1.0"  # the seed's x 10
 
 
-def _scenario(folder, ramp, extra=""):
+def _scenario(folder, ramp, extra="", name=None):
     text = FILE_SCENARIO.replace("DURATION", repr(DURATION)).replace(
         'gradient = { kind = "steps", start = 0.1, step = 0.1, period = 1e-3 }',
         f'gradient = {{ kind = "steps", {ramp}, period = {PERIOD!r}, rest = {REST!r} }}').replace(
         "checkpoint_interval = 1e-3", "checkpoint_interval = 1e-4") + extra
-    name = ("scaled" if ramp == SCALED else "physical") + ("-other" if extra else "")
+    name = name or ("scaled" if ramp == SCALED else "physical") + ("-other" if extra else "")
     path = folder / f"{name}.toml"
     path.write_text(text)
     return path
@@ -74,3 +74,24 @@ def test_a_source_without_a_rest_checkpoint_is_refused(runs, capsys):
     code = main(["run", str(_scenario(runs, SCALED)), "-o", str(runs / "refused2"), "--from-rest",
                  str(runs / "nowhere"), "--no-progress", "--no-report"])
     assert code == 2 and REST_CHECKPOINT_FILE in capsys.readouterr().err
+
+
+def test_the_rest_continued_at_zero_gradient_runs_and_reports_as_all_rest(runs):
+    """The soil-element study's experiment-still: the rest's state held at i = 0 after the
+    rest's end (start = 0, step = 0), the settling's own flow, started from the physical run's
+    rest and reported: its conclusion is a rest with no gradient step, and its series up to the
+    rest's end is the source's."""
+    import json
+
+    path = _scenario(runs, "start = 0.0, step = 0.0", name="still")
+    assert main(["run", str(path), "-o", str(runs / "still"), "--from-rest", str(runs / "physical"),
+                 "--no-progress"]) == 0
+    summary = json.loads((runs / "still" / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["rest"]["duration_s"] > DURATION - 2 * PERIOD
+    assert (runs / "still" / "report.md").exists()
+    series, source = (read_series(runs / name / "timeseries.csv") for name in ("still", "physical"))
+    assert np.all(np.asarray(series["gradient"]) == 0.0)
+    t = np.asarray(series["time"])
+    upto = t <= REST * (1 + 1e-9)
+    assert np.array_equal(np.asarray(series["outlet_velocity"])[upto],
+                          np.asarray(source["outlet_velocity"])[: int(upto.sum())])
