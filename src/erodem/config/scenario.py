@@ -264,9 +264,6 @@ class Packing(_Section):
     settling_gravity_factor: AtLeastOne = Field(DEFAULT_SETTLING_GRAVITY_FACTOR,
                                                 description="gravity multiple at the start of settling [-]")
     unloading_stages: Count = Field(DEFAULT_UNLOADING_STAGES, description="stages back to plain gravity")
-    settling_local_damping: UnitDamping | None = Field(
-        None, description="settled preparation: Cundall alpha in the settling stages at the run's "
-                          "friction [-]; default local_damping")
     deposition_friction: NonNegative = Field(DEFAULT_DEPOSITION_FRICTION,
                                              description="friction while the skeleton is deposited [-]")
     deposition_unbalanced_force_tol: Positive = Field(DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL,

@@ -206,8 +206,6 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
     #    rearrangements (a fine between two surfaces rolls about the axis through
     #    its two contacts until it finds a third; its time scale goes as 1/sqrt(g))
     _set_friction(engine, dem.friction, dem.wall_friction)
-    if pk.settling_local_damping is not None:
-        engine.local_damping = pk.settling_local_damping
     factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
     for factor in factors:
         _set_gravity(engine, factor)

@@ -168,12 +168,6 @@ _PACKING_DOC = """How the specimen is packed (radius expansion, then settling; d
         sqrt(k) times faster. Overlaps are checked only at g.
     unloading_stages : int
         Stages of the return from ``settling_gravity_factor`` x g to g.
-    settling_local_damping : float or None
-        The settled preparation's local damping in its settling stages (at the run's
-        friction and stiffness, step 3), in [0, 1); None: ``local_damping`` throughout.
-        The damping resists every unbalanced force, so it also slows the grain that rolls
-        off a marginal seat towards a stable one, the event by which a bed comes to rest
-        (docs/specimen.md); the growth and compaction before it keep ``local_damping``.
     deposition_friction : float
         Grain and wall friction while the skeleton (all but the finest size group)
         is deposited under raised gravity (0: the densest skeleton gravity gives;
