@@ -101,8 +101,8 @@ EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1
                                           "duration": round(EXPERIMENT_REST_S + 2.6, 9), "stop_after_failure": 1}}
 #: the experiment's rest continued at i = 0 for the physical ramp's first five steps: the
 #: settling's own flow, measured. The rest leaves its fines raining through the skeleton (the
-#: outlet at -0.68 mm/s after 0.195 s, the decay slowing: fitted as -0.58 mm/s plus a
-#: 0.07 s exponential, or as t^-0.5), so the offset a Darcy line fits through the rest's end
+#: outlet at -0.54 mm/s at its end, 0.3 s, the decay slowing: fitted from its first 0.195 s as
+#: -0.58 mm/s plus a 0.07 s exponential, or as t^-0.5), so the offset a Darcy line fits through the rest's end
 #: is still drifting during the steps. By superposition (the first run's k, READING.md) the
 #: gradient's own flow at a step's end is the experiment's outlet velocity less this run's at
 #: the same time: the seed's Fig. 13 with the settling taken out (experiment_section)
@@ -540,6 +540,7 @@ def superposition_section() -> list[str]:
     import numpy as np
 
     from erodem.io.outputs import read_series
+    from erodem.report.critical import step_groups
 
     exp, still = _series("experiment"), _series("experiment-still")
     if exp is None or still is None:
@@ -553,9 +554,8 @@ def superposition_section() -> list[str]:
            "| i | t [s] | outlet velocity [mm/s] | at i = 0, same t [mm/s] | the gradient's flow [mm/s] | "
            "per unit gradient [mm/s] |", "|---|---|---|---|---|---|"]
     g = e["gradient"]
-    ends = np.flatnonzero(np.diff(g) != 0).tolist() + [g.size - 1]
     shown = 0
-    for end in ends:
+    for end in (rows[-1] for rows in step_groups(g)):
         if g[end] == 0.0:
             continue  # the rest
         j = int(np.searchsorted(z["time"], e["time"][end] * (1.0 + 1e-9), side="right")) - 1

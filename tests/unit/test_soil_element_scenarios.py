@@ -102,9 +102,12 @@ def test_the_still_twin_is_the_experiments_rest_continued_at_zero_gradient():
 
 
 def _write_series(path: Path, rows: dict[str, np.ndarray]) -> None:
-    cols = list(rows)
-    lines = [",".join(cols)] + [",".join(repr(float(rows[c][i])) for c in cols) for i in range(len(rows[cols[0]]))]
-    path.write_text("\n".join(lines) + "\n")
+    from erodem.io.outputs import TimeSeriesWriter
+
+    writer = TimeSeriesWriter(path, list(rows))
+    for i in range(len(next(iter(rows.values())))):
+        writer.write({c: float(v[i]) for c, v in rows.items()})
+    writer.close()
 
 
 def test_the_superposition_table_takes_the_still_runs_flow_out_of_each_step(tmp_path, monkeypatch):

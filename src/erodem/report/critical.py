@@ -245,9 +245,7 @@ def _classify(series, th):
     g = np.asarray(series["gradient"], float)
     if g.size == 0:
         return [], None, None, None
-    # contiguous runs of the same gradient
-    cuts = np.flatnonzero(np.diff(g) != 0) + 1
-    groups = np.split(np.arange(g.size), cuts)
+    groups = step_groups(g)
     fine_loss = np.asarray(series["mass_loss_fine_percent"], float)
     outlet = np.asarray(series["outlet_velocity"], float)
     por = np.asarray(series[expansion_column(series)], float)
@@ -309,6 +307,13 @@ def _classify(series, th):
             critical = len(steps)
         steps.append(StepSummary(gi, loss, fspeed, cspeed, v_end, v_darcy, dpor, stage))
     return steps, initiation, critical, rest
+
+
+def step_groups(gradient) -> list[np.ndarray]:
+    """The row indices of each contiguous run of one applied gradient, in order (the steps,
+    a leading rest at i = 0 among them)."""
+    g = np.asarray(gradient, float)
+    return np.split(np.arange(g.size), np.flatnonzero(np.diff(g) != 0) + 1)
 
 
 def darcy_line_with_offset(gradients, velocities, rest_velocity: float) -> tuple[float, float]:

@@ -89,14 +89,7 @@ def load_checkpoint(path: str | Path, parts: Mapping[str, Stateful]) -> float:
     """
     path = Path(path)
     time = check_checkpoint(path)
-    try:
-        with h5py.File(path, "r") as f:
-            saved = {name: read_tree(f[name]) for name in parts if name in f}
-    except (OSError, KeyError, ValueError) as err:  # a damaged dataset inside
-        raise CheckpointError(f"checkpoint {path}: cannot be read ({_first_line(err)})") from None
-    missing = [name for name in parts if name not in saved]
-    if missing:
-        raise CheckpointError(f"checkpoint {path}: no {', '.join(missing)} part")
+    saved = _read_parts(path, list(parts))
     for name, part in parts.items():
         try:
             part.restore_state(saved[name])
@@ -111,13 +104,21 @@ def read_checkpoint_part(path: str | Path, name: str) -> dict:
     from, or has no such part, raises :class:`CheckpointError`."""
     path = Path(path)
     check_checkpoint(path)
+    return _read_parts(path, [name])[name]
+
+
+def _read_parts(path: Path, names: list[str]) -> dict:
+    """The saved mappings of the parts ``names`` of a checked checkpoint; a damaged file or a
+    missing part raises :class:`CheckpointError`."""
     try:
         with h5py.File(path, "r") as f:
-            if name not in f:
-                raise CheckpointError(f"checkpoint {path}: no {name} part")
-            return read_tree(f[name])
-    except (OSError, KeyError, ValueError) as err:
+            saved = {name: read_tree(f[name]) for name in names if name in f}
+    except (OSError, KeyError, ValueError) as err:  # a damaged dataset inside
         raise CheckpointError(f"checkpoint {path}: cannot be read ({_first_line(err)})") from None
+    missing = [name for name in names if name not in saved]
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: no {', '.join(missing)} part")
+    return saved
 
 
 def _first_line(err: Exception) -> str:
