@@ -428,6 +428,12 @@ class Sample(_Section):
 
 
 # ------------------------------------------------------------------ [dem], [fluid], [coupling]
+#: allowed values of dem.grain_order (erodem.specimen.order): "spatial", the grains sorted by
+#: cell at the run's start (the default since 2026-12-24); "packed", the specimen file's
+#: order (the runs before, bit for bit)
+GRAIN_ORDERS = ("spatial", "packed")
+
+
 class Dem(_Section):
     timestep: StepOrAuto = Field(DEFAULT_TIMESTEP_S, description='DEM time step [s], or "auto" '
                                  '(timestep_safety x the critical step of the current contacts)')
@@ -445,6 +451,9 @@ class Dem(_Section):
     force_timestep: Flag = Field(False, description="run even above the critical time step")
     fast_math: Flag = Field(False, description="the step's passes compiled with fast-math flags that keep "
                                                "the NaN checks: faster, other round-off (docs/performance.md)")
+    grain_order: choice(*GRAIN_ORDERS) = Field(
+        "packed", description="'spatial': the grains sorted by cell at the run's start, neighbours near in "
+                               "memory (faster); 'packed': the specimen file's order (docs/performance.md)")
     threads: Count | None = Field(None, description="Numba threads (default: all)")
 
 

@@ -149,9 +149,23 @@ class Simulation:
         return cls(scenario, run_dir, scenario_text=path.read_text(), base_dir=path.parent)
 
     # ------------------------------------------------------------------ build
-    def build(self):
-        """Specimen, DEM engine, fluid grid and solver, coupled model; returns the model."""
+    def build(self, *, fresh: bool = True):
+        """Specimen, DEM engine, fluid grid and solver, coupled model; returns the model.
+
+        A ``fresh`` run (not a resumed one) with ``dem.grain_order = "spatial"`` puts the
+        grains in spatial order (:func:`erodem.specimen.order.in_spatial_order`) and keeps
+        that order as the run folder's specimen.h5, which a resumed run loads as it is: the
+        same grains in the same slots as the run it continues, whichever order its own
+        specimen had (a run from before the option resumes in its packed order)."""
         specimen = obtain_specimen(self.scenario, self.run_dir, self.base_dir, self.given_specimen)
+        if self.scenario.dem.grain_order == "spatial" and (fresh or self.given_specimen is not None):
+            from erodem.specimen.io import save_specimen
+            from erodem.specimen.order import in_spatial_order
+
+            ordered = in_spatial_order(specimen)
+            if ordered is not specimen and self.given_specimen is None:
+                save_specimen(ordered, self.run_dir / SPECIMEN_FILE)
+            specimen = ordered
         loading = self.scenario.loading
         warn_if_not_at_rest(specimen, loading.rest if loading is not None else 0.0)
         self.stress_record = specimen_stress_record(specimen)  # before the run moves the grains
@@ -227,7 +241,7 @@ class Simulation:
                     f"({mismatch}); give --overwrite to pack afresh, or another -o folder")
         outputs = self.outputs = RunOutputs(self.run_dir, COLUMNS)
         outputs.write_scenario(self.scenario_text, sc.to_toml())
-        model = self.build()
+        model = self.build(fresh=not resume)
         eng = model.engine
         warn_if_oversubscribed(numba.get_num_threads())
         kernels = _threads_summary(eng, int(eng.state.n))
