@@ -95,3 +95,25 @@ def test_the_rest_continued_at_zero_gradient_runs_and_reports_as_all_rest(runs):
     upto = t <= REST * (1 + 1e-9)
     assert np.array_equal(np.asarray(series["outlet_velocity"])[upto],
                           np.asarray(source["outlet_velocity"])[: int(upto.sum())])
+
+
+def test_the_report_takes_the_still_runs_flow_out_of_the_ramps(runs):
+    """``erodem report --baseline``: the physical run's report reads its outlet velocity less
+    the still run's (the same state at i = 0), at each row; a baseline with a gradient is
+    refused with its reason."""
+    from erodem.report.critical import MEASURED_OUTLET, conclude, subtract_baseline
+
+    if not (runs / "still" / "timeseries.csv").exists():
+        test_the_rest_continued_at_zero_gradient_runs_and_reports_as_all_rest(runs)
+    assert main(["report", str(runs / "physical"), "--baseline", str(runs / "still")]) == 0
+    text = (runs / "physical" / "report.md").read_text()
+    assert "less the baseline run" in text and MEASURED_OUTLET in text
+    run, still = (read_series(runs / name / "timeseries.csv") for name in ("physical", "still"))
+    steps = conclude(subtract_baseline(run, still)).steps
+    t, v = np.asarray(run["time"]), np.asarray(run["outlet_velocity"])
+    ends = [int(np.flatnonzero(np.asarray(run["gradient"]) == s.gradient)[-1]) for s in steps]
+    assert [s.gradient for s in steps] == [0.1, 0.2]
+    for step, k in zip(steps, ends):
+        v_still = float(np.interp(t[k], np.asarray(still["time"]), np.asarray(still["outlet_velocity"])))
+        assert step.outlet_velocity == pytest.approx(v[k] - v_still, rel=1e-12, abs=1e-15)
+    assert main(["report", str(runs / "physical"), "--baseline", str(runs / "scaled")]) == 2

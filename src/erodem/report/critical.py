@@ -329,6 +329,50 @@ def darcy_line_with_offset(gradients, velocities, rest_velocity: float) -> tuple
     return float(k), float(a)
 
 
+#: the outlet velocity as measured, kept beside the column a baseline was taken out of
+MEASURED_OUTLET = "outlet_velocity_measured"
+
+
+class BaselineError(ValueError):
+    """A baseline run that cannot be taken out of a run's series (not at i = 0, no overlap)."""
+
+
+def subtract_baseline(series: dict[str, np.ndarray], baseline: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``series`` with a still run's outlet velocity taken out: the flow the gradient drives.
+
+    ``baseline`` is the series of a run of the same specimen from the same state at i = 0
+    throughout (the still twin: ``erodem run --from-rest`` with a ``"steps"`` ramp of start 0
+    and step 0, docs/outputs.md, "A rest before the ramp"). A specimen still settling drags
+    the water down by a flow that drifts while the steps run; by superposition (Darcy flow
+    is linear in its driving force) the gradient's own flow is the run's outlet velocity
+    less the still run's at the same time, interpolated linearly in time [m/s]. Only the rows
+    the baseline covers are kept (the still run may lag behind); the measured velocity stays
+    as ``outlet_velocity_measured``. Superposition holds while the two runs' grains are where
+    they were at the branch: once the gradient rearranges the skeleton, the difference reads
+    the rearranged soil's flow less the unrearranged one's, which is what the departure from
+    Darcy's line is meant to show anyway.
+    """
+    t = np.asarray(series["time"], float)
+    tb = np.asarray(baseline["time"], float)
+    gb = np.asarray(baseline["gradient"], float)
+    if tb.size == 0:
+        raise BaselineError("the baseline has no rows")
+    if np.any(gb != 0.0):
+        k = int(np.flatnonzero(gb != 0.0)[0])
+        raise BaselineError(f"the baseline applies i = {gb[k]:g} at t = {tb[k]:.6g} s: a baseline holds i = 0 "
+                            "throughout (the run continued at zero gradient from the same state)")
+    slack = 1e-9 * max(1.0, float(np.abs(tb).max()))
+    keep = (t >= tb[0] - slack) & (t <= tb[-1] + slack)
+    if not np.any(keep):
+        raise BaselineError(f"the baseline covers t = {tb[0]:.6g}-{tb[-1]:.6g} s, the run "
+                            f"t = {t[0]:.6g}-{t[-1]:.6g} s: no time in common")
+    out = {name: np.asarray(col)[keep] for name, col in series.items()}
+    measured = np.asarray(series["outlet_velocity"], float)[keep]
+    out[MEASURED_OUTLET] = measured
+    out["outlet_velocity"] = measured - np.interp(t[keep], tb, np.asarray(baseline["outlet_velocity"], float))
+    return out
+
+
 def expansion_column(series) -> str:
     """The column the bed's expansion is measured on: ``skeleton_porosity_mean`` (the coarse
     skeleton's porosity in the three regions) where the series has it, else ``porosity_mean``

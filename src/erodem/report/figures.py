@@ -10,12 +10,20 @@ from pathlib import Path
 import numpy as np
 
 from erodem.io.outputs import read_series
-from erodem.report.critical import StageThresholds, conclude, summarise_steps, thresholds_dict
+from erodem.report.critical import (
+    MEASURED_OUTLET,
+    BaselineError,
+    StageThresholds,
+    conclude,
+    subtract_baseline,
+    summarise_steps,
+    thresholds_dict,
+)
 
 FIGURES = {
     "porosity": (["porosity_region_1", "porosity_region_2", "porosity_region_3", "porosity_mean",
                   "skeleton_porosity_mean", "porosity_middle_cells"], "porosity [-]"),
-    "outlet_velocity": (["outlet_velocity"], "mean outlet velocity [m/s]"),
+    "outlet_velocity": (["outlet_velocity", MEASURED_OUTLET], "mean outlet velocity [m/s]"),
     "seepage_velocity": (["seepage_velocity_1", "seepage_velocity_2", "seepage_velocity_3"],
                          "seepage velocity of chosen cells [m/s]"),
     "mass_loss": (["mass_loss_percent", "mass_loss_coarse_percent", "mass_loss_fine_percent"],
@@ -31,20 +39,34 @@ class ReportError(ValueError):
     """The folder is not a run folder (no time series)."""
 
 
-def write_report(run_dir: str | Path) -> Path:
-    """Draw the figures into ``run_dir/figures`` and write ``run_dir/report.md``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    run_dir = Path(run_dir)
+def _read_run_series(run_dir: Path) -> dict:
     csv = run_dir / "timeseries.csv"
     if not csv.exists():
         raise ReportError(f"{run_dir}: no timeseries.csv (is it a run folder?)")
     series = read_series(csv)
     if series["time"].size == 0:
         raise ReportError(f"{csv}: no rows yet")
+    return series
+
+
+def write_report(run_dir: str | Path, baseline: str | Path | None = None) -> Path:
+    """Draw the figures into ``run_dir/figures`` and write ``run_dir/report.md``.
+
+    With ``baseline`` (the folder of a still run of the same specimen from the same state,
+    :func:`~erodem.report.critical.subtract_baseline`) the outlet velocity the report reads
+    is the run's less the baseline's: the gradient's own flow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    series = _read_run_series(run_dir)
+    if baseline is not None:
+        try:
+            series = subtract_baseline(series, _read_run_series(Path(baseline)))
+        except BaselineError as err:
+            raise ReportError(f"--baseline {baseline}: {err}") from None
     figdir = run_dir / "figures"
     figdir.mkdir(exist_ok=True)
     made = []
@@ -74,7 +96,7 @@ def write_report(run_dir: str | Path) -> Path:
     from erodem.report.pictures import write_pictures
 
     pictures = write_pictures(run_dir, figdir, series)
-    md = _markdown(run_dir, series, made, pictures)
+    md = _markdown(run_dir, series, made, pictures, baseline)
     out = run_dir / "report.md"
     out.write_text(md)
     return out
@@ -91,7 +113,7 @@ PICTURE_TITLES = {
 }
 
 
-def _markdown(run_dir: Path, series, figures, pictures=()) -> str:
+def _markdown(run_dir: Path, series, figures, pictures=(), baseline=None) -> str:
     th = StageThresholds()
     conclusion = conclude(series, th)
     steps = conclusion.steps
@@ -105,6 +127,10 @@ def _markdown(run_dir: Path, series, figures, pictures=()) -> str:
               f"- **initiation gradient**: {conclusion.initiation.describe()}",
               f"- **skeleton-deformation (critical) gradient**: {conclusion.skeleton_deformation.describe()}",
               f"- conclusion: {conclusion.headline}", ""]
+    if baseline is not None:
+        lines[-1:-1] = [f"- outlet velocity: this run's less the baseline run `{baseline}`'s (a still run from the "
+                        f"same state: the gradient's own flow, by superposition), up to t = {series['time'][-1]:.4g} s, "
+                        f"as far as the baseline has run; the measured velocity is `{MEASURED_OUTLET}`"]
     lines += ["## Stage per gradient step", "",
               "| gradient | stage | fine loss in step [%] | mean fine speed [m/s] | mean coarse speed [m/s] "
               "| outlet velocity [m/s] | Darcy trend [m/s] | porosity change |",
