@@ -16,7 +16,8 @@ With ``--lammps-rate R`` (LAMMPS's 40k case on 2 ranks measured the same hour, p
 per second: ``bash ../shared/peers/run.sh 40k 1 2``) it also prints the time read on the
 reference machine, T x R / 1.4e7 (benchmarks/reference.py; issue 24: these VMs drift 2-3x by day).
 ``--drag-update exchange`` runs the windows with the drag coefficient held over each exchange
-(``coupling.drag_update``; default: the scenario's).
+(``coupling.drag_update``; default: the scenario's); ``--grain-order spatial`` with the grains
+sorted by cell (``dem.grain_order``).
 
 usage: python benchmarks/prototype_wall_time.py [SCENARIO] [--threads 2] [--window 0.004]
                                                 [--specimen FILE] [--lammps-rate R]
@@ -83,7 +84,7 @@ def _ramp(sc) -> list[tuple[float, float]]:
 
 
 def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Path,
-            drag_update: str | None = None):
+            drag_update: str | None = None, grain_order: str | None = None):
     """Wall seconds per simulated second at ``gradient``, and the DEM steps per fluid step."""
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
@@ -93,6 +94,8 @@ def _window(sc, specimen_file: Path, gradient: float, window: float, run_dir: Pa
     doc["loading"] = {"gradient": {"kind": "constant", "value": gradient}, "duration": window}
     if drag_update is not None:
         doc.setdefault("coupling", {})["drag_update"] = drag_update
+    if grain_order is not None:
+        doc.setdefault("dem", {})["grain_order"] = grain_order
     sim = Simulation(load_scenario(doc), run_dir)
     model = sim.build()
     model.advance(n_exchanges=WARMUP_EXCHANGES)
@@ -140,6 +143,8 @@ def main(argv=None) -> int:
     ap.add_argument("--specimen", help="a packed specimen to use instead of the cache")
     ap.add_argument("--lammps-rate", type=float, default=None,
                     help="LAMMPS 40k on 2 ranks measured the same hour [particle-steps/s]: normalise")
+    ap.add_argument("--grain-order", choices=("packed", "spatial"), default=None,
+                    help="dem.grain_order for the windows (default: the scenario's)")
     ap.add_argument("--drag-update", choices=("step", "exchange"), default=None,
                     help="coupling.drag_update for the windows (default: the scenario's)")
     args = ap.parse_args(argv)
@@ -160,7 +165,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for g in sorted({g_first, g_last}):
             rate, per_exchange, n, sim, model = _window(sc, specimen_file, g, args.window, Path(tmp) / f"i{g:g}",
-                                                        args.drag_update)
+                                                        args.drag_update, args.grain_order)
             rates[g] = rate
             print(f"i = {g:g}: {rate:.4g} s wall per simulated s, {per_exchange:.1f} DEM steps per fluid "
                   f"step ({n * per_exchange / model.fluid_dt / rate:.3g} particle-steps/s)", flush=True)
@@ -180,7 +185,8 @@ def main(argv=None) -> int:
           f"(packing not included: {'cached' if not args.specimen else 'given'} specimen)")
     print(f"projected wall time of {args.scenario.relative_to(HERE.parent) if args.scenario.is_relative_to(HERE.parent) else args.scenario}: "
           f"{total / 60:.1f} min on {args.threads} threads"
-          + (f", drag_update = {args.drag_update!r}" if args.drag_update else ""))
+          + (f", drag_update = {args.drag_update!r}" if args.drag_update else "")
+          + (f", grain_order = {args.grain_order!r}" if args.grain_order else ""))
     if args.lammps_rate:
         print(normalised_line(total, args.lammps_rate, "projected wall time"))
     return 0
