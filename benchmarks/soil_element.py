@@ -517,6 +517,15 @@ def experiment_section() -> list[str]:
         rows.append(f"| {name} ({label}), simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "
                     f"{c.skeleton_deformation.describe()} | {EXPERIMENT_FAILURE_GRADIENT:g} | "
                     f"{SEED_MODEL_GRADIENT / SEED_GRADIENT_FACTOR:g} | {gradients} |")
+        still = _series("experiment-still")
+        if name in EXPERIMENT and still is not None:  # the same, read with the settling's flow taken out
+            from erodem.report.critical import subtract_baseline
+
+            b = subtract_baseline(s, {k: np.asarray(v, float) for k, v in read_series(still).items()})
+            cb = conclude(b)
+            rows.append(f"| {name}, less experiment-still's outlet velocity (`erodem report --baseline`), "
+                        f"to t = {b['time'][-1]:.3g} s | {cb.initiation.describe()} | "
+                        f"{cb.skeleton_deformation.describe()} | | | | |")
         if c.rest is not None:
             r = c.rest
             notes.append(f"- {name}'s rest (i = 0, {r.duration_s:.3g} s): the tracked fines at a mean "

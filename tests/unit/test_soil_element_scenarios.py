@@ -129,3 +129,30 @@ def test_the_superposition_table_takes_the_still_runs_flow_out_of_each_step(tmp_
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[5]) == pytest.approx(k * 1e3, rel=1e-2)  # mm/s per unit gradient
+
+
+def test_the_experiments_row_is_read_again_with_the_still_runs_flow_taken_out(tmp_path, monkeypatch):
+    """experiment_section: a finished experiment gets a second row, its conclusion with
+    experiment-still as the baseline (erodem report --baseline), over the rows the still run
+    covers. Synthetic: the settling's flow -0.58 - 1.71 exp(-t / 0.07) mm/s in both, k i in
+    the experiment's steps, nothing else moving: neither reading finds a critical gradient."""
+    dt, rest, period = 1e-3, 0.3, 0.1
+    t = np.round(np.arange(0, 701) * dt, 9)
+    g = np.where(t <= rest + 1e-12, 0.0, np.round(0.1 * np.ceil(np.round((t - rest) / period, 9)), 9))
+    settle = -0.58e-3 - 1.71e-3 * np.exp(-t / 0.07)
+    quiet = {"mass_loss_fine_percent": 0 * t, "skeleton_porosity_mean": 0 * t + 0.399,
+             "speed_C1": 0 * t + 1e-5, "speed_F1": 0 * t + 1e-5}
+    _write_series(tmp_path / "experiment.csv", {"time": t, "gradient": g, "outlet_velocity": settle + 4.2e-3 * g,
+                                                **quiet})
+    z = t <= 0.55
+    _write_series(tmp_path / "still.csv", {"time": t[z], "gradient": 0 * t[z], "outlet_velocity": settle[z],
+                                           **{k: v[z] for k, v in quiet.items()}})
+    files = {"experiment": "experiment.csv", "experiment-still": "still.csv"}
+    monkeypatch.setattr(soil_element, "_series", lambda name: tmp_path / files[name] if name in files else None)
+    monkeypatch.setattr(soil_element, "_running", lambda name: False)
+    monkeypatch.setattr(soil_element, "RUNS", tmp_path / "runs")
+    rows = [r for r in soil_element.experiment_section() if r.startswith("| experiment")]
+    assert len(rows) == 2 + len(soil_element.EXPERIMENT_SCALED)
+    base = rows[1]
+    assert "less experiment-still's outlet velocity" in base and "to t = 0.55 s" in base
+    assert base.count("not reached (up to i = 0.3)") == 2
