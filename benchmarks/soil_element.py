@@ -478,6 +478,35 @@ def _running(name: str) -> bool:
     return _series(name) == RUNS / name / "timeseries.csv" and not done
 
 
+#: how many of a run's last checkpoints its pace is read over (checkpoints every 0.01 s
+#: simulated: the last 0.05 s)
+PACE_CHECKPOINTS = 6
+
+
+def pace(run_log: Path) -> float | None:
+    """Simulated seconds per wall hour of a run over its last checkpoints within its latest
+    resume (run.log's "checkpoint at t = ... s" lines and their times), or None with fewer
+    than two. The study's long runs share a 2-core machine, so this is the pace they had,
+    not a speed of the code."""
+    import datetime as dt
+    import re
+
+    if not run_log.exists():
+        return None
+    marks = []
+    for line in run_log.read_text().splitlines():
+        if " resumed from t = " in line:
+            marks = []  # a new process: its pace from its own checkpoints
+        m = re.match(r"(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d),\d+ INFO checkpoint at t = ([0-9.eE+-]+) s", line)
+        if m:
+            marks.append((dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S"), float(m.group(2))))
+    marks = marks[-PACE_CHECKPOINTS:]
+    if len(marks) < 2 or marks[-1][0] <= marks[0][0]:
+        return None
+    hours = (marks[-1][0] - marks[0][0]).total_seconds() / 3600.0
+    return (marks[-1][1] - marks[0][1]) / hours
+
+
 def experiment_section() -> list[str]:
     """Part (b)'s row and (c)'s on the same specimen: erodem's predicted gradients with their
     brackets, beside the experiment's 0.38, the seed model's 4.0 / 10 and the element's own
@@ -511,7 +540,17 @@ def experiment_section() -> list[str]:
         if _running(name):
             where = ("at the rest (i = 0)" if s["gradient"][-1] == 0.0
                      else f"in the step at i = {s['gradient'][-1]:g}")
-            rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where} | | | | | |")
+            rate = pace(RUNS / name / "run.log")
+            left = ""
+            if rate:
+                import tomllib
+
+                end = tomllib.loads((RUNS / name / "scenario.toml").read_text())["loading"]["duration"] \
+                    if (RUNS / name / "scenario.toml").exists() else None
+                left = (f"; {rate:.3g} simulated s an hour lately, its duration ({end:g} s) ~{(end - s['time'][-1]) / rate:.0f} h "
+                        f"of that pace away, less if it stops one step past its failure" if end else
+                        f"; {rate:.3g} simulated s an hour lately")
+            rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where}{left} | | | | | |")
             continue
         c = conclude(s)
         rows.append(f"| {name} ({label}), simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "

@@ -156,3 +156,22 @@ def test_the_experiments_row_is_read_again_with_the_still_runs_flow_taken_out(tm
     base = rows[1]
     assert "less experiment-still's outlet velocity" in base and "to t = 0.55 s" in base
     assert base.count("not reached (up to i = 0.3)") == 2
+
+
+def test_a_runs_pace_is_read_from_its_latest_processs_checkpoints(tmp_path):
+    """pace(): simulated seconds per wall hour over the last checkpoints after the latest
+    resume; the earlier process's faster checkpoints do not count."""
+    log = tmp_path / "run.log"
+    log.write_text("\n".join([
+        "2026-12-24 10:00:00,000 INFO checkpoint at t = 0.1 s",
+        "2026-12-24 10:01:00,000 INFO checkpoint at t = 0.2 s",
+        "2026-12-24 11:00:00,000 INFO resumed from t = 0.2 s",
+        "2026-12-24 11:10:00,000 INFO checkpoint at t = 0.21 s",
+        "2026-12-24 11:20:00,000 INFO checkpoint at t = 0.22 s",
+        "2026-12-24 11:30:00,000 INFO checkpoint at t = 0.23 s",
+        "2026-12-24 11:31:00,000 INFO the rest's end: its checkpoint kept as rest.checkpoint.h5",
+    ]) + "\n")
+    assert soil_element.pace(log) == pytest.approx(0.06)  # 0.02 s in 20 min
+    log.write_text("2026-12-24 11:10:00,000 INFO checkpoint at t = 0.21 s\n")
+    assert soil_element.pace(log) is None
+    assert soil_element.pace(tmp_path / "none.log") is None
