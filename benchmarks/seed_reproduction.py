@@ -235,7 +235,12 @@ def variant_section(name: str, run_dir: Path | None = None) -> str:
     stages.pop(round(RAMP["start"] + 8 * RAMP["step"], 9), None)  # a step never applied (before b60aa1f)
     lines = [f"### {name}", ""]
     status = summary.get("status", "running or interrupted (resume with the script)")
-    lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {RAMP_DURATION_S} s; "
+    duration = RAMP_DURATION_S  # the seed's ramp, unless the run's own scenario says otherwise
+    if (run_dir / "scenario.toml").exists():
+        import tomllib
+
+        duration = tomllib.loads((run_dir / "scenario.toml").read_text()).get("loading", {}).get("duration", duration)
+    lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {duration:g} s; "
                  f"grains {int(s['n_grains'][0])} at the start.")
     lines.append(f"Initiation gradient: **{conclusion.initiation.describe()}**; skeleton-deformation "
                  f"gradient: **{conclusion.skeleton_deformation.describe()}** (seed: "
