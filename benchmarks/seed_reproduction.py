@@ -210,6 +210,16 @@ def computing_time(run_dir: Path) -> tuple[float, int]:
     return total, starts
 
 
+def run_duration(run_dir: Path) -> float | None:
+    """``loading.duration`` [s] of the scenario a run folder keeps (scenario.toml), or None."""
+    import tomllib
+
+    path = run_dir / "scenario.toml"
+    if not path.exists():
+        return None
+    return tomllib.loads(path.read_text()).get("loading", {}).get("duration")
+
+
 def variant_section(name: str, run_dir: Path | None = None) -> str:
     """The report's section of one run (``RUNS / name`` unless ``run_dir`` is given): status,
     critical gradients, DEM step, and a row per ramp step."""
@@ -235,11 +245,7 @@ def variant_section(name: str, run_dir: Path | None = None) -> str:
     stages.pop(round(RAMP["start"] + 8 * RAMP["step"], 9), None)  # a step never applied (before b60aa1f)
     lines = [f"### {name}", ""]
     status = summary.get("status", "running or interrupted (resume with the script)")
-    duration = RAMP_DURATION_S  # the seed's ramp, unless the run's own scenario says otherwise
-    if (run_dir / "scenario.toml").exists():
-        import tomllib
-
-        duration = tomllib.loads((run_dir / "scenario.toml").read_text()).get("loading", {}).get("duration", duration)
+    duration = run_duration(run_dir) or RAMP_DURATION_S  # the seed's ramp, unless the run says otherwise
     lines.append(f"Status: {status}; simulated {s['time'][-1]:.3g} s of {duration:g} s; "
                  f"grains {int(s['n_grains'][0])} at the start.")
     lines.append(f"Initiation gradient: **{conclusion.initiation.describe()}**; skeleton-deformation "

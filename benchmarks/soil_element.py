@@ -540,16 +540,11 @@ def experiment_section() -> list[str]:
         if _running(name):
             where = ("at the rest (i = 0)" if s["gradient"][-1] == 0.0
                      else f"in the step at i = {s['gradient'][-1]:g}")
-            rate = pace(RUNS / name / "run.log")
-            left = ""
-            if rate:
-                import tomllib
-
-                end = tomllib.loads((RUNS / name / "scenario.toml").read_text())["loading"]["duration"] \
-                    if (RUNS / name / "scenario.toml").exists() else None
-                left = (f"; {rate:.3g} simulated s an hour lately, its duration ({end:g} s) ~{(end - s['time'][-1]) / rate:.0f} h "
-                        f"of that pace away, less if it stops one step past its failure" if end else
-                        f"; {rate:.3g} simulated s an hour lately")
+            rate, end = pace(RUNS / name / "run.log"), seed_study.run_duration(RUNS / name)
+            left = f"; {rate:.3g} simulated s an hour lately" if rate else ""
+            if rate and end:
+                left += (f", its duration ({end:g} s) ~{(end - s['time'][-1]) / rate:.0f} h of that pace away, "
+                         "less if it stops one step past its failure")
             rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where}{left} | | | | | |")
             continue
         c = conclude(s)
