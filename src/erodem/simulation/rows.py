@@ -120,16 +120,12 @@ class SeriesRows:
             row[f"n_contacts_{pt}"] = stats[pt]["count"]
             row[f"mean_normal_force_{pt}"] = stats[pt]["mean_normal_force"]
             row[f"max_normal_force_{pt}"] = stats[pt]["max_normal_force"]
-        # the ids need not ascend with the slots (dem.grain_order = "spatial"): search them sorted
-        by_id = np.argsort(s.ids, kind="stable")
-        found = np.searchsorted(s.ids, [self.tracked.get(lab, -1) for lab in TRACKED], sorter=by_id)
-        slots = by_id[np.minimum(found, max(s.n - 1, 0))] if s.n else found
-        for lab, slot, k in zip(TRACKED, slots, found):
+        # the ids need not ascend with the slots (dem.grain_order = "spatial"): a tracked grain
+        # is found by comparison, O(n) for each of the few tracked labels, no sort
+        for lab in TRACKED:
             gid = self.tracked.get(lab)
-            if gid is not None and k < s.n and s.ids[slot] == gid:
-                row[f"speed_{lab}"] = float(np.linalg.norm(s.v[slot]))
-            else:
-                row[f"speed_{lab}"] = None  # not tracked, or eroded
+            slot = np.flatnonzero(s.ids == gid) if gid is not None else ()
+            row[f"speed_{lab}"] = float(np.linalg.norm(s.v[slot[0]])) if len(slot) else None  # None: not tracked, or eroded
         for k in FINITE_COLUMNS:
             if not math.isfinite(row[k]):
                 raise RunError(f"non-finite {k} = {row[k]} at t = {row['time']:.6g} s")
