@@ -169,6 +169,10 @@ def prototype_doc(diameter: float, height: float, porosity: float, cell: float, 
     doc["fluid"]["cell_size"] = cell
     doc["fluid"]["headroom"] = headroom
     doc["loading"]["duration"] = duration
+    # one step past its failure, as the experiment's variants: the steps after it cost ~1.5 h of
+    # a core each and add nothing to the two gradients (added 2026-12-24 at t = 0.27 s, inside
+    # i = 3: the watch reads only the series, so the steps before it are as they were)
+    doc["loading"]["stop_after_failure"] = 1
     return doc
 
 

@@ -41,7 +41,7 @@ def test_the_settled_prototype_is_the_tube_variant_in_the_prototypes_tube(name):
     assert _doc(path) == written
     changed = _differing(_doc(soil_element.BASE), written)
     assert changed == {"name", "sample.container.diameter", "sample.container.height", "sample.porosity",
-                       "fluid.cell_size", "fluid.headroom", "loading.duration"}
+                       "fluid.cell_size", "fluid.headroom", "loading.duration", "loading.stop_after_failure"}
     assert written["sample"]["preparation"] == "settled"
 
 
