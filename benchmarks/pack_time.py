@@ -50,6 +50,11 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 CASES = {"test-model": EXAMPLES / "test-model.toml", "prototype": EXAMPLES / "prototype.toml"}
 
 
+#: ratios whose first crossing in each stage the rows give (the steps into the stage): what an
+#: earlier end of a stage would have saved, read from one packing (issue 24 item 2)
+TRACE_LEVELS = (1e-2, 1e-3, 5e-4, 3e-4)
+
+
 class WallBudget(Exception):
     """Raised from the progress callback when ``--max-wall`` is spent."""
 
@@ -72,8 +77,11 @@ class StageClock:
             if self.live and self.rows:
                 print(self.line(self.rows[-1]), flush=True)
             self.rows.append({"stage": ev.stage, "key": key, "steps0": ev.steps, "time0": ev.time, "wall0": now,
-                              "ratio0": ev.unbalanced_force_ratio})
+                              "ratio0": ev.unbalanced_force_ratio, "below": {}})
         row = self.rows[-1]
+        for level in TRACE_LEVELS:  # the steps into the stage at which its ratio first read below
+            if level not in row["below"] and ev.unbalanced_force_ratio < level:
+                row["below"][level] = ev.steps - row["steps0"]
         row.update(steps=ev.steps, time=ev.time, wall=now, ratio=ev.unbalanced_force_ratio, dt=ev.dt,
                    overlap=ev.max_overlap_ratio)
         if self.max_wall is not None and now > self.max_wall:
@@ -86,7 +94,8 @@ class StageClock:
         rate = steps / wall if wall > 0 else float("nan")
         return (f"    {r['stage']:<11s} {steps:>9,d} steps {r['time'] - r['time0']:9.4f} s sim "
                 f"{wall:8.1f} s wall ({rate:7.0f} steps/s) dt {r['dt']:.3g} s ratio "
-                f"{r['ratio0']:.2e} -> {r['ratio']:.2e}, overlap {r['overlap']:.2e}")
+                f"{r['ratio0']:.2e} -> {r['ratio']:.2e}, overlap {r['overlap']:.2e}"
+                + "".join(f"; < {lv:g} after {n:,d}" for lv, n in r["below"].items()))
 
     def table(self) -> str:
         return "\n".join(self.line(r) for r in self.rows)

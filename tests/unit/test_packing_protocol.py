@@ -200,3 +200,44 @@ def test_uniform_density_scaling_is_a_change_of_time_unit():
     moved = np.abs(runs[0] - x0).max()
     assert moved > 1e-5
     np.testing.assert_allclose(runs[1], runs[0], rtol=0.0, atol=1e-9 * moved)
+
+
+def _settling_checks(raised_gravity_tol):
+    """The equilibrium checks (stage, gravity factor, steps, ratio) of a few dozen 2 mm grains
+    settled in a Ø 8 x 6 mm tube (10, 3.16, 1 g), each stage's budget 20,000 steps."""
+    from erodem.specimen import DemSettings, Fraction, Grading, SampleSpec, generate
+
+    checks = []
+    spec = SampleSpec(0.008, 0.006, Grading([Fraction.single(2e-3, 1.0, "grain")]), porosity=0.5, seed=1,
+                      packing=PackingParameters(max_steps=20_000, deposition_steps=2000, final_steps=100,
+                                                check_interval=100, raised_gravity_tol=raised_gravity_tol))
+    generate(spec, dem=DemSettings(), progress=lambda ev: checks.append(
+        (ev.stage, ev.gravity_factor, ev.steps, ev.unbalanced_force_ratio)))
+    stages: dict[tuple, list] = {}
+    for stage, gravity, steps, ratio in checks:
+        stages.setdefault((stage, gravity), []).append((steps, ratio))
+    return stages
+
+
+def test_the_raised_gravity_stages_end_at_their_own_tolerance_the_last_at_equilibrium():
+    """``raised_gravity_tol`` ends each settling stage under raised gravity at the first check
+    below it; the stage under g still needs ``unbalanced_force_tol`` (1e-4), and without the key
+    the raised stages do too (issue 24 item 2: the 10 g stage's budget is 31 % of the settled
+    test model's packing steps)."""
+    tol, budget = 1e-2, 20_000
+    loose, strict = _settling_checks(tol), _settling_checks(None)
+    raised = [key for key in loose if key[0] == "settling" and key[1] > 1.0]
+    assert len(raised) == 2  # 10 and 3.16 g
+    for key in raised:
+        ratios = [r for _, r in loose[key]]
+        assert ratios[-1] < tol <= min(ratios[:-1])  # ended at its first check below tol
+        assert loose[key][-1][0] - loose[key][0][0] < budget
+    # the same packing without the key went on past that check, to its budget
+    first = raised[0]
+    assert strict[first][:len(loose[first])] == loose[first]
+    assert strict[first][-1][0] - strict[first][0][0] > loose[first][-1][0] - loose[first][0][0]
+    # under g the stage ends only at 1e-4 (this bed never gets there: at its budget, 5e-3 to
+    # 2e-2), whatever the raised stages' tolerance
+    under_g = loose[("settling", 1.0)]
+    assert min(r for _, r in under_g) >= PackingParameters().unbalanced_force_tol
+    assert under_g[-1][0] - under_g[0][0] == budget - 100  # the first check is 100 steps in

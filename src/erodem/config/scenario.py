@@ -264,6 +264,8 @@ class Packing(_Section):
     settling_gravity_factor: AtLeastOne = Field(DEFAULT_SETTLING_GRAVITY_FACTOR,
                                                 description="gravity multiple at the start of settling [-]")
     unloading_stages: Count = Field(DEFAULT_UNLOADING_STAGES, description="stages back to plain gravity")
+    raised_gravity_tol: Positive | None = Field(
+        None, description="ratio that ends a settling stage under raised gravity [-] (default: unbalanced_force_tol)")
     deposition_friction: NonNegative = Field(DEFAULT_DEPOSITION_FRICTION,
                                              description="friction while the skeleton is deposited [-]")
     deposition_unbalanced_force_tol: Positive = Field(DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL,

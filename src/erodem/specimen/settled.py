@@ -210,7 +210,9 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
     for factor in factors:
         _set_gravity(engine, factor)
         runner.choose_timestep()
-        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True)
+        raised = factor > 1.0 and pk.raised_gravity_tol is not None
+        runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True,
+                      tol=pk.raised_gravity_tol if raised else None)
     packing_dt = engine.dt
     runner.use_run_timestep()
     if pk.lid_servo:

@@ -168,6 +168,11 @@ _PACKING_DOC = """How the specimen is packed (radius expansion, then settling; d
         sqrt(k) times faster. Overlaps are checked only at g.
     unloading_stages : int
         Stages of the return from ``settling_gravity_factor`` x g to g.
+    raised_gravity_tol : float or None
+        Unbalanced-force ratio that ends a settling stage under raised gravity (every
+        stage before the last, at g); None: ``unbalanced_force_tol``. Those stages only
+        hurry the rearrangements on; the stage under g still ends at
+        ``unbalanced_force_tol``.
     deposition_friction : float
         Grain and wall friction while the skeleton (all but the finest size group)
         is deposited under raised gravity (0: the densest skeleton gravity gives;
