@@ -439,6 +439,13 @@ def write_report(reading: str = "") -> Path:
     kept = {name: _kept_sections(name) for name in tubes}
     parts += [kept[name][0] for name in tubes] + [""]
     parts += [kept[name][1] for name in tubes if kept[name][1]]
+    figure = write_container_figure()
+    if figure is not None:
+        parts += ["The skeleton-deformation gradient's bracket in each container against d_coarse / D (the "
+                  "tubes' walls with friction 0.5; a periodic cell has none), each specimen's Terzaghi "
+                  "gradient marked:", "",
+                  f"![heave gradient against the container's width]({figure.relative_to(DOC.parent).as_posix()})",
+                  ""]
     parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
     parts += experiment_section()
     figure = write_outlet_figure()
@@ -653,6 +660,65 @@ def write_outlet_figure() -> Path | None:
         ax.legend(fontsize=7)
     fig.tight_layout()
     path = FIGURES / "outlet_velocity_vs_gradient.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+#: the containers of part (a) and item 2 on the test model's soil: variant -> (label, width
+#: across [m] (a periodic cell's side, a tube's diameter), whether a wall bounds it, its
+#: specimen's porosity after packing: the seed study's tube 0.495 (docs/seed-reproduction.md),
+#: the cells' and the settled prototype's from their specimen lines (the study's "Specimens"))
+CONTAINERS = {"tube (seed study, settled-pgf)": ("Ø 20 mm tube", TUBE_DIAMETER_M, True, 0.495),
+              "prototype-settled": ("Ø 40 mm tube", PROTOTYPE["prototype-settled"][0], True, 0.383),
+              "periodic-1x": ("periodic 17.7 mm", PERIODIC["periodic-1x"], False, 0.334),
+              "periodic-2x": ("periodic 35.4 mm", PERIODIC["periodic-2x"], False, 0.360)}
+#: the test model's coarse diameter [m] and solids' specific gravity G_s (2650 / 1000)
+TEST_MODEL_COARSE_M = 7.5e-3
+TEST_MODEL_GS = 2.65
+
+
+def write_container_figure() -> Path | None:
+    """The skeleton-deformation gradient's bracket of each container against the coarse
+    diameter over the tube's (a periodic cell at 0: no wall), each specimen's Terzaghi
+    gradient (G_s - 1)(1 - n) marked; docs/figures/soil-element/heave_gradient_vs_width.png,
+    or None until every container has a finished series."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+    from erodem.report.critical import conclude
+
+    paths = {"tube (seed study, settled-pgf)": seed_study.EXTRACTS / "settled-pgf.csv",
+             **{n: _series(n) for n in CONTAINERS if n in PERIODIC or n in PROTOTYPE}}
+    if any(p is None or not p.exists() for p in paths.values()) or any(
+            _running(n) for n in paths if n in PERIODIC or n in PROTOTYPE):
+        return None
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    for name, path in paths.items():
+        label, width, walled, n = CONTAINERS[name]
+        sk = conclude({k: np.asarray(v, float) for k, v in read_series(path).items()}).skeleton_deformation
+        # a wall's hold on a plug goes with its perimeter over its area, 4 / D: the x axis is
+        # d_coarse / D, 0 without a wall (the two cells drawn just apart)
+        across = TEST_MODEL_COARSE_M / width if walled else (-0.01 if width == PERIODIC["periodic-1x"] else 0.01)
+        if sk.first_with is None:
+            continue
+        low = sk.last_without if sk.last_without is not None else 0.0
+        ax.errorbar([across], [0.5 * (low + sk.first_with)], yerr=[[0.5 * (sk.first_with - low)]] * 2,
+                    fmt="o" if walled else "s", capsize=4, label=f"{label}: {sk.describe()}")
+        ax.plot([across], [(TEST_MODEL_GS - 1.0) * (1.0 - n)], "k_", ms=14)
+    ax.plot([], [], "k_", ms=14, label="the specimen's Terzaghi (G_s - 1)(1 - n)")
+    ax.set_xlabel("coarse diameter / tube diameter (0: periodic, no wall)")
+    ax.set_ylabel("skeleton-deformation gradient (bracket)")
+    ax.set_ylim(0.0, None)
+    ax.set_title("the test model's soil, the seed's ramp", fontsize=10)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = FIGURES / "heave_gradient_vs_width.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
