@@ -374,9 +374,15 @@ def specimen_line(name: str) -> str:
             f"Skempton-Brogan {part['skempton_brogan_gradient']:.3f}.")
 
 
+#: what an extract keeps: the classifier's columns and the three regions' porosities (the heave
+#: reads bottom-up in them: the bottom loosens while the top densifies); extracts written
+#: before 2026-12-24 17:20 have the classifier's columns only
+EXTRACT_COLUMNS = seed_study.EXTRACT_COLUMNS + ("porosity_region_1", "porosity_region_2", "porosity_region_3")
+
+
 def write_extracts() -> list[Path]:
-    """The classifier's columns of each finished run (seed_reproduction.EXTRACT_COLUMNS, 4
-    significant digits) to tests/data/soil-element/, for test_soil_element_readings.py."""
+    """The columns of :data:`EXTRACT_COLUMNS` of each finished run (4 significant digits) to
+    tests/data/soil-element/, for test_soil_element_readings.py."""
     import csv
 
     import numpy as np
@@ -399,10 +405,9 @@ def write_extracts() -> list[Path]:
         path = EXTRACTS / f"{name}.csv"
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(seed_study.EXTRACT_COLUMNS)
+            w.writerow(EXTRACT_COLUMNS)
             for i in range(len(s["time"])):
-                w.writerow(["" if not np.isfinite(s[c][i]) else f"{s[c][i]:.4g}"
-                            for c in seed_study.EXTRACT_COLUMNS])
+                w.writerow(["" if not np.isfinite(s[c][i]) else f"{s[c][i]:.4g}" for c in EXTRACT_COLUMNS])
         out.append(path)
     return out
 
