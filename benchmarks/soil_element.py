@@ -90,12 +90,18 @@ EXPERIMENT_REST_S = 0.3
 #: part (c) on the experiment's specimen (the experiment's packing, not packed again), variant
 #: -> its [loading]: the seed's ramp x 10 (i = 1, 2, ... for 0.1 s each, five steps: past 10 x
 #: the physical ramp's Terzaghi 1.27 / 10 ... and 4 x Terzaghi), and the physical ramp with
-#: twice the hold (0.2 s a step, to the experiment's Terzaghi 1.3). Both stop one step past
-#: their failure (loading.stop_after_failure), so the doubled hold costs twice the physical
-#: ramp's steps up to its failure, not 2.6 s
+#: twice the hold (0.2 s a step, to the experiment's Terzaghi 1.3). The doubled hold stops one
+#: step past its failure, as the physical ramp (loading.stop_after_failure), so it costs twice
+#: the physical ramp's steps up to its failure, not 2.6 s; the x10 ramp at the end of its
+#: failure's step
 EXPERIMENT_SCALED = {"experiment-x10": {"gradient": {"kind": "steps", "start": 1.0, "step": 1.0, "period": 0.1,
                                                      "rest": EXPERIMENT_REST_S},
-                                        "duration": round(EXPERIMENT_REST_S + 0.5, 9), "stop_after_failure": 1},
+                                        "duration": round(EXPERIMENT_REST_S + 0.5, 9),
+                                        # at the end of the failure's own step (set 2026-12-24 at
+                                        # t = 0.425 s, inside i = 2): the whole element lifts off
+                                        # there, and the step after it would only carry it out of
+                                        # the domain, ~1.5 h of a core
+                                        "stop_after_failure": 0},
                      "experiment-hold2": {"gradient": {"kind": "steps", "start": 0.1, "step": 0.1, "period": 0.2,
                                                        "rest": EXPERIMENT_REST_S},
                                           "duration": round(EXPERIMENT_REST_S + 2.6, 9), "stop_after_failure": 1}}

@@ -47,7 +47,8 @@ def test_the_settled_prototype_is_the_tube_variant_in_the_prototypes_tube(name):
 
 #: what each scaled variant changes of the experiment's scenario, and how
 SCALED_CHANGES = {
-    "experiment-x10": {"name", "loading.gradient.start", "loading.gradient.step", "loading.duration"},
+    "experiment-x10": {"name", "loading.gradient.start", "loading.gradient.step", "loading.duration",
+                       "loading.stop_after_failure"},
     "experiment-hold2": {"name", "loading.gradient.period", "loading.duration"},
 }
 
@@ -65,7 +66,10 @@ def test_the_scaled_experiment_changes_only_its_ramp(name):
     # the same sample, packing and DEM: it runs on the experiment's specimen
     assert changed == SCALED_CHANGES[name]
     loading, physical = _doc(path)["loading"], base["loading"]
-    assert loading["stop_after_failure"] == physical["stop_after_failure"] == 1
+    # one step past the failure, as the physical ramp; the x10 ramp at its failure's end (its
+    # element lifts off whole in that step: the next would carry it out of the domain)
+    assert physical["stop_after_failure"] == 1
+    assert loading["stop_after_failure"] == (0 if name == "experiment-x10" else 1)
     # the same rest at i = 0 first: the same specimen, settled the same way, under each ramp
     rest = physical["gradient"]["rest"]
     assert loading["gradient"]["rest"] == rest == soil_element.EXPERIMENT_REST_S
