@@ -24,7 +24,7 @@ state, and the fines' share of the ratio is not looked at).
 
 usage: python benchmarks/pack_time.py [--cases test-model,prototype] [--threads 2]
                                       [--preparation settled|confined] [--max-wall S]
-                                      [--set key=value ...] [--live] [--skeleton-ratio] [-o DIR]
+                                      [--set key=value ...] [--live] [--skeleton-ratio] [-o DIR] [--lammps-rate R]
 """
 
 from __future__ import annotations
@@ -38,7 +38,9 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numba  # noqa: E402
+from reference import normalised_line  # noqa: E402
 
 from erodem.config.scenario import load_scenario  # noqa: E402
 from erodem.specimen import DemSettings, Fraction, Grading, SampleSpec, generate  # noqa: E402
@@ -166,6 +168,9 @@ def main(argv=None) -> int:
     ap.add_argument("--skeleton-ratio", action="store_true",
                     help="also read the skeleton's own ratio at each check (module docstring)")
     ap.add_argument("-o", "--out", type=Path, default=None, help="write the specimens here")
+    ap.add_argument("--lammps-rate", type=float, default=None,
+                    help="LAMMPS 40k on 2 ranks measured the same hour [particle-steps/s]: also print "
+                         "each packing's wall time on the reference machine (benchmarks/reference.py)")
     args = ap.parse_args(argv)
     from erodem.threads import use_threads  # OpenMP first, then the thread count
     use_threads(args.threads)
@@ -202,6 +207,8 @@ def main(argv=None) -> int:
         print("  stage rates (from the checks)\n" + clock.table(), flush=True)
         print(f"pack {name}: {sp.state.n:,} grains, {wall:.1f} s wall, {r.threads} threads, "
               f"criterion met: {'yes' if r.converged else 'no'}, porosity {r.porosity:.4f}", flush=True)
+        if args.lammps_rate:
+            print("  " + normalised_line(wall, args.lammps_rate, "packing wall time"), flush=True)
         if skeleton is not None:
             tol = spec.packing.unbalanced_force_tol
             total = projected = 0
