@@ -778,14 +778,17 @@ def main(argv=None) -> int:
                     help="only copy what resumes the unfinished variants (packing and run checkpoints, "
                          "series) into benchmarks/soil_element/state/, to commit between sessions")
     ap.add_argument("--extract", action="store_true",
-                    help="also write the classifier's columns of the finished runs to tests/data/soil-element/")
+                    help="write the classifier's columns of the finished runs to tests/data/soil-element/ "
+                         "(after the runs of --only, if given; alone it runs nothing)")
     args = ap.parse_args(argv)
     if args.save_state:
         for path in save_state():
             print(f"kept {path}")
         return 0
     restore_state()
-    if not args.report:
+    # --report and --extract alone only read the runs there are: with neither, or with --only,
+    # the variants run (an --extract that ran every variant started packing the finished ones)
+    if args.only or not (args.report or args.extract):
 
         from erodem.threads import use_threads  # OpenMP first, then the thread count
         use_threads(args.threads)

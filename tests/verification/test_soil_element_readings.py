@@ -95,3 +95,44 @@ def test_the_experiments_first_step_without_a_rest_reads_its_settling_not_seepag
     assert step.mean_fine_speed > 0.5 * th.fine_speed  # the fines rain: 4.2 mm/s
     assert np.all(s["mass_loss_fine_percent"] == 0.0)
     assert abs(s["skeleton_porosity_mean"][-1] - s["skeleton_porosity_mean"][0]) < 1e-3
+
+
+#: Terzaghi's gradients of the two tubes' settled specimens: the seed study's Ø 20 mm tube
+#: (n = 0.495) and the settled prototype's Ø 40 mm tube (n = 0.383); G_s = 2.65
+TERZAGHI_TUBE_20 = 1.65 * (1.0 - 0.495)
+TERZAGHI_TUBE_40 = 1.65 * (1.0 - 0.383)
+
+
+def test_the_walls_hold_on_the_skeleton_shrinks_with_the_tubes_width():
+    """Item 2, the settled prototype (Ø 40 x 80 mm, 5.33 coarse diameters wide): its skeleton
+    deforms at 3 (bracket 2-3), between the Ø 20 mm tube's 4 (2.67 coarse diameters) and the
+    periodic cell's 2 (no wall). What the wall adds above each specimen's own Terzaghi
+    gradient, i - i_T, fits one hold going as 1 / D (a wall's share of a plug's resistance
+    goes with its perimeter over its area, 4 / D): the two brackets of (i - i_T) x D overlap."""
+    cell = _conclusion(DATA / "soil-element" / "periodic-1x.csv").skeleton_deformation
+    wide = _conclusion(DATA / "soil-element" / "prototype-settled.csv").skeleton_deformation
+    narrow = _conclusion(DATA / "seed-reproduction" / "settled-pgf.csv").skeleton_deformation
+    assert (wide.status, wide.gradient, wide.last_without, wide.first_with) == (RESOLVED, 3.0, 2.0, 3.0)
+    assert cell.first_with < wide.first_with < narrow.first_with
+    assert wide.last_without > TERZAGHI_TUBE_40  # the wall holds it above its Terzaghi gradient
+    held_narrow = ((narrow.last_without - TERZAGHI_TUBE_20) * 0.020, (narrow.first_with - TERZAGHI_TUBE_20) * 0.020)
+    held_wide = ((wide.last_without - TERZAGHI_TUBE_40) * 0.040, (wide.first_with - TERZAGHI_TUBE_40) * 0.040)
+    assert max(held_narrow[0], held_wide[0]) < min(held_narrow[1], held_wide[1])
+
+
+def test_the_settled_prototype_loses_no_fines_before_it_heaves_and_leaves_darcys_line():
+    """Item 2: through i = 2 nothing deforms and no fines leave; in i = 3 the outlet velocity
+    ends 39 % above the Darcy line of the first two steps (49.9 against 35.8 mm/s) while the
+    bottom region loosens and the top densifies: the bottom-up heave of the periodic cells."""
+    c = _conclusion(DATA / "soil-element" / "prototype-settled.csv")
+    assert c.initiation.status == BELOW_FIRST_STEP
+    by_gradient = {st.gradient: st for st in c.steps}
+    assert by_gradient[3.0].outlet_velocity > 1.3 * by_gradient[3.0].darcy_velocity
+    assert all(abs(by_gradient[i].outlet_velocity / by_gradient[i].darcy_velocity - 1.0) < 0.2 for i in (1.0, 2.0))
+    s = read_series(DATA / "soil-element" / "prototype-settled.csv")
+    t, loss = np.asarray(s["time"]), np.asarray(s["mass_loss_fine_percent"], float)
+    assert np.all(loss[t <= 0.3 + 1e-9] == 0.0)
+    bottom = np.asarray(s["porosity_region_3"], float)
+    top = np.asarray(s["porosity_region_1"], float)
+    in_3 = (t > 0.2 + 1e-9) & (t <= 0.3 + 1e-9)
+    assert bottom[in_3][-1] - bottom[in_3][0] > 0.01 and top[in_3][-1] < top[in_3][0]
