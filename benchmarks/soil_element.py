@@ -333,12 +333,10 @@ def restore_state() -> None:
 
 # ------------------------------------------------------------------ the report
 def _conclusion_row(name: str, series_path: Path, width_label: str) -> str:
-    import numpy as np
 
-    from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
-    s = {k: np.asarray(v, float) for k, v in read_series(series_path).items()}
+    s = _float_series(series_path)
     c = conclude(s)
     return (f"| {name} | {width_label} | {c.initiation.describe()} | {c.skeleton_deformation.describe()} | "
             f"{s['time'][-1]:.3g} |")
@@ -393,7 +391,6 @@ def write_extracts() -> list[Path]:
 
     import numpy as np
 
-    from erodem.io.outputs import read_series
 
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
@@ -404,7 +401,7 @@ def write_extracts() -> list[Path]:
         status = json.loads(summary.read_text()).get("status")
         if status != "completed" and not (name == EXPERIMENT_NOREST and status == "interrupted"):
             continue
-        s = {k: np.asarray(v, float) for k, v in read_series(RUNS / name / "timeseries.csv").items()}
+        s = _float_series(RUNS / name / "timeseries.csv")
         if name == EXPERIMENT_NOREST:  # its first step, the record of the rain
             keep = s["gradient"] == s["gradient"][0]
             s = {k: v[keep] for k, v in s.items()}
@@ -485,6 +482,26 @@ def _kept_sections(name: str) -> tuple[str, str]:
     return specimen_line(name), ""
 
 
+def _float_series(path: Path) -> dict:
+    """A run's series (or an extract) with every column as floats (None: NaN)."""
+    import numpy as np
+
+    from erodem.io.outputs import read_series
+
+    return {k: np.asarray(v, float) for k, v in read_series(path).items()}
+
+
+def _save_figure(fig, name: str) -> Path:
+    """Lay out, write to :data:`FIGURES` / ``name`` and close ``fig``; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = FIGURES / name
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _series(name: str) -> Path | None:
     """A variant's series: its run's, else its extract in tests/data, else None."""
     for path in (RUNS / name / "timeseries.csv", EXTRACTS / f"{name}.csv"):
@@ -534,9 +551,7 @@ def experiment_section() -> list[str]:
     brackets, beside the experiment's 0.38, the seed model's 4.0 / 10 and the element's own
     Terzaghi and Skempton-Brogan gradients; what the rest did; then each run's step table
     (outlet velocity against gradient, the seed's Fig. 13 as numbers)."""
-    import numpy as np
 
-    from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
     specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
@@ -558,7 +573,7 @@ def experiment_section() -> list[str]:
         if series is None:
             rows.append(f"| {name} ({label}) | not run yet | | | | | |")
             continue
-        s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
+        s = _float_series(series)
         if _running(name):
             where = ("at the rest (i = 0)" if s["gradient"][-1] == 0.0
                      else f"in the step at i = {s['gradient'][-1]:g}")
@@ -577,7 +592,7 @@ def experiment_section() -> list[str]:
         if name in EXPERIMENT and still is not None:  # the same, read with the settling's flow taken out
             from erodem.report.critical import subtract_baseline
 
-            b = subtract_baseline(s, {k: np.asarray(v, float) for k, v in read_series(still).items()})
+            b = subtract_baseline(s, _float_series(still))
             cb = conclude(b)
             rows.append(f"| {name}, less experiment-still's outlet velocity (`erodem report --baseline`), "
                         f"to t = {b['time'][-1]:.3g} s | {cb.initiation.describe()} | "
@@ -604,14 +619,13 @@ def superposition_section() -> list[str]:
     through the origin: Darcy's; rising: the pores opening)."""
     import numpy as np
 
-    from erodem.io.outputs import read_series
     from erodem.report.critical import step_groups
 
     exp, still = _series("experiment"), _series("experiment-still")
     if exp is None or still is None:
         return []
-    e = {k: np.asarray(v, float) for k, v in read_series(exp).items()}
-    z = {k: np.asarray(v, float) for k, v in read_series(still).items()}
+    e = _float_series(exp)
+    z = _float_series(still)
     out = ["The experiment's steps with the settling's flow taken out (superposition): at each step's "
            "end, its outlet velocity less `experiment-still`'s at the same time, the rest continued at "
            "i = 0 (the gradient's own flow), and that over i (the element's permeability, per unit "
@@ -643,7 +657,6 @@ def write_outlet_figure() -> Path | None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
     found = [(n, _series(n)) for n in list(PERIODIC) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)]
@@ -653,7 +666,7 @@ def write_outlet_figure() -> Path | None:
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, len(found), figsize=(4.2 * len(found), 3.8), squeeze=False)
     for ax, (name, path) in zip(axes[0], found):
-        c = conclude({k: np.asarray(v, float) for k, v in read_series(path).items()})
+        c = conclude(_float_series(path))
         g = np.array([st.gradient for st in c.steps])
         v = np.array([st.outlet_velocity for st in c.steps])
         ax.plot(g, v, "o-", label="outlet velocity, end of step")
@@ -669,11 +682,7 @@ def write_outlet_figure() -> Path | None:
         ax.set_xlabel("hydraulic gradient i [-]")
         ax.set_ylabel("outlet velocity [m/s]")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = FIGURES / "outlet_velocity_vs_gradient.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, "outlet_velocity_vs_gradient.png")
 
 
 #: the containers of part (a) and item 2 on the test model's soil: variant -> (label, width
@@ -698,21 +707,19 @@ def write_container_figure() -> Path | None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
-    from erodem.io.outputs import read_series
     from erodem.report.critical import conclude
 
+    ours = [n for n in CONTAINERS if n in PERIODIC or n in PROTOTYPE]
     paths = {"tube (seed study, settled-pgf)": seed_study.EXTRACTS / "settled-pgf.csv",
-             **{n: _series(n) for n in CONTAINERS if n in PERIODIC or n in PROTOTYPE}}
-    if any(p is None or not p.exists() for p in paths.values()) or any(
-            _running(n) for n in paths if n in PERIODIC or n in PROTOTYPE):
+             **{n: _series(n) for n in ours}}
+    if any(p is None or not p.exists() for p in paths.values()) or any(_running(n) for n in ours):
         return None
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     for name, path in paths.items():
         label, width, walled, n = CONTAINERS[name]
-        sk = conclude({k: np.asarray(v, float) for k, v in read_series(path).items()}).skeleton_deformation
+        sk = conclude(_float_series(path)).skeleton_deformation
         # a wall's hold on a plug goes with its perimeter over its area, 4 / D: the x axis is
         # d_coarse / D, 0 without a wall (the two cells drawn just apart)
         across = TEST_MODEL_COARSE_M / width if walled else (-0.01 if width == PERIODIC["periodic-1x"] else 0.01)
@@ -728,18 +735,13 @@ def write_container_figure() -> Path | None:
     ax.set_ylim(0.0, None)
     ax.set_title("the test model's soil, the seed's ramp", fontsize=10)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = FIGURES / "heave_gradient_vs_width.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, "heave_gradient_vs_width.png")
 
 
 def scaling_section() -> list[str]:
     """Part (c): the two runs of the seed's check, side by side in scaled time t / T."""
     import numpy as np
 
-    from erodem.io.outputs import read_series
 
     out = ["## (c) The seed's 10x assumption, its own check", "",
            ("The test model (Ø 20 x 40 mm, confined at n0 0.35, screen lid; the examples' "
@@ -754,7 +756,7 @@ def scaling_section() -> list[str]:
         if series is None:
             out.append(f"| {name} | not run yet | | | | |")
             continue
-        s = {k: np.asarray(v, float) for k, v in read_series(series).items()}
+        s = _float_series(series)
         T = 0.5 if name == "seed-i0.4" else 0.05
         for f in (0.1, 0.25, 0.5, 0.75, 1.0):
             # the last row at or before f T (a tie between two rows goes to the earlier, as
