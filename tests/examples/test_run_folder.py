@@ -10,8 +10,9 @@ import h5py
 import pytest
 
 from erodem.cli import main
-from erodem.config.scenario import parse_scenario_text
+from erodem.config.scenario import load_scenario, parse_scenario_text
 from erodem.simulation import Simulation
+from erodem.simulation.driver import cached_specimen_mismatch
 from erodem.simulation.errors import CheckpointError, RunFolderError
 from tests.examples.small_runs import file_scenario, lattice_specimen, quick_text, specimen_file
 
@@ -94,6 +95,28 @@ def test_a_cached_specimen_of_other_inputs_is_refused_with_the_difference(specim
     cached.unlink()
     shutil.copyfile(specimen_folder / "tiny.h5", cached)  # the same inputs: reused
     assert Simulation.from_config(scenario, run_dir).run(progress=False)["status"] == "completed"
+
+
+def test_a_cached_specimen_packed_before_a_packing_key_existed_is_reused(specimen_folder, tmp_path):
+    """A key added later with an unset default (raised_gravity_tol) is absent from an older
+    specimen's inputs: the same packing, reused; a packing table's changed key is named."""
+    scenario = file_scenario(specimen_folder, 2e-4)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    cached = run_dir / "specimen.h5"
+    shutil.copyfile(specimen_folder / "tiny.h5", cached)
+    with h5py.File(cached, "r+") as f:
+        spec = json.loads(f.attrs["spec_json"])
+        assert spec["packing"]["raised_gravity_tol"] is None
+        del spec["packing"]["raised_gravity_tol"]
+        f.attrs["spec_json"] = json.dumps(spec)
+    parsed = load_scenario(scenario)
+    assert cached_specimen_mismatch(parsed, cached, scenario.parent) is None
+    with h5py.File(cached, "r+") as f:
+        spec["packing"]["raised_gravity_tol"] = 1e-3
+        f.attrs["spec_json"] = json.dumps(spec)
+    assert cached_specimen_mismatch(parsed, cached, scenario.parent) == (
+        "packing.raised_gravity_tol: 0.001 in the cache, null in the scenario")
 
 
 @pytest.mark.parametrize("damage", ["truncated", "foreign", "not_hdf5"])

@@ -527,13 +527,27 @@ def cached_specimen_mismatch(scenario, cached: Path, base_dir: Path) -> str | No
                                       "dem": dataclasses.asdict(request.dem)}, default=str))
     diffs = []
     for part in ("spec", "dem"):
-        a, b = have[part], want[part]
-        for key in sorted(set(a) | set(b)):
-            if key in SPECIMEN_LABEL_KEYS:
-                continue
-            if a.get(key) != b.get(key):
-                diffs.append(f"{key}: {_short(a.get(key))} in the cache, {_short(b.get(key))} in the scenario")
+        a = {k: v for k, v in have[part].items() if k not in SPECIMEN_LABEL_KEYS}
+        b = {k: v for k, v in want[part].items() if k not in SPECIMEN_LABEL_KEYS}
+        diffs += _input_differences(a, b)
     return "; ".join(diffs[:MAX_LISTED_DIFFERENCES]) if diffs else None
+
+
+def _input_differences(have: dict, want: dict, prefix: str = "") -> list[str]:
+    """``"key: A in the cache, B in the scenario"`` for each packer input that differs,
+    descending into tables (``packing.growth_steps: ...``).
+
+    A key the cache lacks and the scenario leaves unset (``None``) is the same input: it
+    is a setting added after the specimen was packed, whose unset default packs as before
+    (the rule every new packing key keeps, e.g. ``packing.raised_gravity_tol``)."""
+    diffs = []
+    for key in sorted(set(have) | set(want)):
+        a, b = have.get(key), want.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            diffs += _input_differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            diffs.append(f"{prefix}{key}: {_short(a)} in the cache, {_short(b)} in the scenario")
+    return diffs
 
 
 #: specimen fields that label it without changing its grains
