@@ -241,3 +241,19 @@ def test_the_raised_gravity_stages_end_at_their_own_tolerance_the_last_at_equili
     under_g = loose[("settling", 1.0)]
     assert min(r for _, r in under_g) >= PackingParameters().unbalanced_force_tol
     assert under_g[-1][0] - under_g[0][0] == budget - 100  # the first check is 100 steps in
+
+
+@pytest.mark.parametrize("preparation", ["confined", "layered"])
+def test_raised_gravity_tol_outside_the_settled_preparation_is_refused(preparation):
+    """Only the settled preparation settles under raised gravity: the key elsewhere would be
+    silently ignored, so it is refused naming the key, its value and the preparation."""
+    from erodem.config.errors import ScenarioError
+    from erodem.config.scenario import load_scenario
+
+    doc = {"seed": 1, "sample": {"container": {"diameter": 0.02, "height": 0.02},
+                                 "grading": [{"diameter": 2e-3, "mass_fraction": 1.0}], "porosity": 0.45,
+                                 "preparation": preparation, "packing": {"raised_gravity_tol": 1e-3}}}
+    with pytest.raises(ScenarioError, match=rf"sample.packing.raised_gravity_tol = 0.001.*'{preparation}'"):
+        load_scenario(doc, purpose="pack")
+    doc["sample"]["preparation"] = "settled"
+    assert load_scenario(doc, purpose="pack").sample.packing.raised_gravity_tol == 1e-3

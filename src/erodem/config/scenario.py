@@ -400,6 +400,16 @@ class Sample(_Section):
                 f"{self.preparation!r}; set sample.preparation = \"layered\" or remove [sample.layered]")
         return self
 
+    @model_validator(mode="after")
+    def _raised_gravity_tol_needs_settled(self):
+        tol = self.packing.raised_gravity_tol
+        if tol is not None and self.preparation != "settled":
+            raise ValueError(
+                f"sample.packing.raised_gravity_tol = {tol:g}: only the settled preparation settles "
+                f"under raised gravity (sample.preparation = {self.preparation!r} does not); "
+                f"remove it or set sample.preparation = \"settled\"")
+        return self
+
     @field_validator("grading")
     @classmethod
     def _grading_sums_to_one(cls, grading):
