@@ -619,13 +619,13 @@ def superposition_section() -> list[str]:
     through the origin: Darcy's; rising: the pores opening)."""
     import numpy as np
 
-    from erodem.report.critical import step_groups
+    from erodem.report.critical import step_groups, subtract_baseline
 
     exp, still = _series("experiment"), _series("experiment-still")
     if exp is None or still is None:
         return []
     e = _float_series(exp)
-    z = _float_series(still)
+    b = subtract_baseline(e, _float_series(still))  # the rows the still run covers
     out = ["The experiment's steps with the settling's flow taken out (superposition): at each step's "
            "end, its outlet velocity less `experiment-still`'s at the same time, the rest continued at "
            "i = 0 (the gradient's own flow), and that over i (the element's permeability, per unit "
@@ -637,12 +637,12 @@ def superposition_section() -> list[str]:
     for end in (rows[-1] for rows in step_groups(g)):
         if g[end] == 0.0:
             continue  # the rest
-        j = int(np.searchsorted(z["time"], e["time"][end] * (1.0 + 1e-9), side="right")) - 1
-        if j < 0 or abs(z["time"][j] - e["time"][end]) > 1e-6:
-            break  # the still run has not got there (yet)
-        flow = e["outlet_velocity"][end] - z["outlet_velocity"][j]
-        out.append(f"| {g[end]:g} | {e['time'][end]:.3g} | {e['outlet_velocity'][end] * 1e3:.3g} | "
-                   f"{z['outlet_velocity'][j] * 1e3:.3g} | {flow * 1e3:.3g} | {flow / g[end] * 1e3:.3g} |")
+        j = int(np.searchsorted(b["time"], e["time"][end] * (1.0 - 1e-9)))
+        if j == len(b["time"]):
+            break  # the still run has not got to this step's end (yet)
+        flow, measured = b["outlet_velocity"][j], b["outlet_velocity_measured"][j]
+        out.append(f"| {g[end]:g} | {e['time'][end]:.3g} | {measured * 1e3:.3g} | "
+                   f"{(measured - flow) * 1e3:.3g} | {flow * 1e3:.3g} | {flow / g[end] * 1e3:.3g} |")
         shown += 1
     return out + [""] if shown else []
 
