@@ -136,3 +136,46 @@ def test_the_settled_prototype_loses_no_fines_before_it_heaves_and_leaves_darcys
     top = np.asarray(s["porosity_region_1"], float)
     in_3 = (t > 0.2 + 1e-9) & (t <= 0.3 + 1e-9)
     assert bottom[in_3][-1] - bottom[in_3][0] > 0.01 and top[in_3][-1] < top[in_3][0]
+
+
+#: the experiment element's porosity after packing (layered; summary.json's stress_partition)
+EXPERIMENT_POROSITY = 0.2486
+#: Terzaghi's gradient of the experiment's element (G_s = 2.65)
+TERZAGHI_EXPERIMENT = 1.65 * (1.0 - EXPERIMENT_POROSITY)
+#: the grains' and the water's densities [kg/m³] and gravity [m/s²] of the study's scenarios
+SOLID_DENSITY, WATER_DENSITY, GRAVITY = 2650.0, 1000.0, 9.81
+#: how close the lifting element's acceleration comes to a rigid plug's [-] (measured: -12 %)
+PLUG_ACCELERATION_RTOL = 0.15
+
+
+def test_the_experiment_at_ten_times_its_ramp_lifts_off_whole_at_its_first_step_above_terzaghi():
+    """(c) on the experiment's specimen (``experiment-x10``: i = 1, 2, ... 0.1 s each after the
+    0.3 s rest): at i = 1, below the element's Terzaghi gradient 1.24, the outlet surges and
+    then falls as the fines move up and clog the top, nothing else moving; at i = 2 the whole
+    element lifts off: the six tracked coarse grains, spread through its height, move as one,
+    faster and faster, the bottom region opens behind them while the top closes, and no fine
+    leaves. A heave's gradient is the soil's buoyant weight against the seepage force, so the
+    x 10 ramp reads 1-2 whatever its hold."""
+    s = {k: np.asarray(v, float) for k, v in read_series(DATA / "soil-element" / "experiment-x10.csv").items()}
+    sk = conclude(s).skeleton_deformation
+    assert (sk.status, sk.gradient, sk.last_without, sk.first_with) == (RESOLVED, 2.0, 1.0, 2.0)
+    assert sk.last_without < TERZAGHI_EXPERIMENT < sk.first_with
+    t = s["time"]
+    at_1 = (s["gradient"] == 1.0) & (t > 0.305)
+    out_1 = s["outlet_velocity"][at_1]
+    assert out_1.max() > 1.5 * out_1[-1] > 0.0  # the clogging: 5.5 then 3.1 mm/s
+    coarse = np.vstack([s[f"speed_C{k}"] for k in range(1, 7)])
+    at_2 = s["gradient"] == 2.0
+    assert np.all(coarse[:, at_1][:, -1] < 1e-3)  # i = 1: the skeleton stands
+    late = coarse[:, at_2][:, -1]
+    assert late.min() > 0.1 and late.max() < 1.2 * late.min()  # i = 2: one body, ~0.2 m/s
+    speed = coarse[:, at_2].mean(axis=0)
+    assert np.all(np.diff(speed[speed > 1e-2]) > -1e-3)  # it only gathers speed
+    # at the acceleration of a rigid plug under the net seepage force, g (i - i_T) rho_w / rho_sat
+    # (3.33 m/s²): measured 2.93, 12 % less (the plug sheds grains at its base and loosens)
+    rho_sat = (1.0 - EXPERIMENT_POROSITY) * SOLID_DENSITY + EXPERIMENT_POROSITY * WATER_DENSITY
+    plug = GRAVITY * (2.0 - TERZAGHI_EXPERIMENT) * WATER_DENSITY / rho_sat
+    assert np.polyfit(t[at_2], speed, 1)[0] == pytest.approx(plug, rel=PLUG_ACCELERATION_RTOL)
+    bottom, top = s["porosity_region_3"][at_2], s["porosity_region_1"][at_2]
+    assert bottom[-1] - bottom[0] > 0.2 and top[-1] < top[0]
+    assert np.all(s["mass_loss_fine_percent"] == 0.0)
