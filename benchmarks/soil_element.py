@@ -546,10 +546,28 @@ def pace(run_log: Path) -> float | None:
     return (marks[-1][1] - marks[0][1]) / hours
 
 
+def free_fines_gradients(specimen, part: dict) -> tuple[float, float]:
+    """The gradients [-] at which the specimen's smallest and largest fines, touching nothing,
+    float under the run's coupling (Di Felice drag and the pressure-gradient force at the
+    specimen's porosity; erodem.coupling.flotation): the fines take most of the drag."""
+    import numpy as np
+
+    from erodem.coupling.flotation import flotation_gradient
+
+    state = specimen.state
+    names = list(specimen.spec.grading.names)
+    fine = np.isin(np.asarray(state.fraction), [k for k, name in enumerate(names) if name in part["fines"]])
+    radii = np.asarray(state.radius, float)
+    n, gs = part["porosity"], part["specific_gravity"]
+    return tuple(flotation_gradient(float(r), radii, n, specific_gravity=gs)
+                 for r in (radii[fine].min(), radii[fine].max()))
+
+
 def experiment_section() -> list[str]:
     """Part (b)'s row and (c)'s on the same specimen: erodem's predicted gradients with their
     brackets, beside the experiment's 0.38, the seed model's 4.0 / 10 and the element's own
-    Terzaghi and Skempton-Brogan gradients; what the rest did; then each run's step table
+    Terzaghi and Skempton-Brogan gradients and the gradients at which its free fines float;
+    what the rest did; then each run's step table
     (outlet velocity against gradient, the seed's Fig. 13 as numbers)."""
 
     from erodem.report.critical import conclude
@@ -559,19 +577,22 @@ def experiment_section() -> list[str]:
         from erodem.specimen.io import load_specimen
         from erodem.specimen.stress import stress_partition
 
-        part = stress_partition(load_specimen(specimen)).to_dict()
-        gradients = f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} (alpha {part['alpha']:.3f})"
+        grains = load_specimen(specimen)
+        part = stress_partition(grains).to_dict()
+        low, high = free_fines_gradients(grains, part)
+        gradients = (f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} "
+                     f"(alpha {part['alpha']:.3f}) | {low:.2f}-{high:.2f}")
     else:
-        gradients = "(specimen not here) | "
+        gradients = "(specimen not here) | | "
     rows = ["| run | initiation | skeleton deformation (failure) | experiment | seed model / 10 | "
-            "Terzaghi at the element's n | Skempton-Brogan |",
-            "|---|---|---|---|---|---|---|"]
+            "Terzaghi at the element's n | Skempton-Brogan | free fines float (smallest-largest) |",
+            "|---|---|---|---|---|---|---|---|"]
     notes, tables = [], []
     for name in list(EXPERIMENT) + list(EXPERIMENT_SCALED):
         label = SCALED_NAMES.get(name, "the physical ramp: i = 0.1, 0.2, ... 0.1 s each")
         series = _series(name)
         if series is None:
-            rows.append(f"| {name} ({label}) | not run yet | | | | | |")
+            rows.append(f"| {name} ({label}) | not run yet | | | | | | |")
             continue
         s = _float_series(series)
         if _running(name):
@@ -582,7 +603,7 @@ def experiment_section() -> list[str]:
             if rate and end:
                 left += (f", its duration ({end:g} s) ~{(end - s['time'][-1]) / rate:.0f} h of that pace away, "
                          "less if it stops one step past its failure")
-            rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where}{left} | | | | | |")
+            rows.append(f"| {name} ({label}) | running: t = {s['time'][-1]:.3g} s, {where}{left} | | | | | | |")
             continue
         c = conclude(s)
         rows.append(f"| {name} ({label}), simulated {s['time'][-1]:.3g} s | {c.initiation.describe()} | "
@@ -596,7 +617,7 @@ def experiment_section() -> list[str]:
             cb = conclude(b)
             rows.append(f"| {name}, less experiment-still's outlet velocity (`erodem report --baseline`), "
                         f"to t = {b['time'][-1]:.3g} s | {cb.initiation.describe()} | "
-                        f"{cb.skeleton_deformation.describe()} | | | | |")
+                        f"{cb.skeleton_deformation.describe()} | | | | | |")
         if c.rest is not None:
             r = c.rest
             notes.append(f"- {name}'s rest (i = 0, {r.duration_s:.3g} s): the tracked fines at a mean "
