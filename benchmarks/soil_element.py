@@ -546,23 +546,6 @@ def pace(run_log: Path) -> float | None:
     return (marks[-1][1] - marks[0][1]) / hours
 
 
-def free_fines_gradients(specimen, part: dict) -> tuple[float, float]:
-    """The gradients [-] at which the specimen's smallest and largest fines, touching nothing,
-    float under the run's coupling (Di Felice drag and the pressure-gradient force at the
-    specimen's porosity; erodem.coupling.flotation): the fines take most of the drag."""
-    import numpy as np
-
-    from erodem.coupling.flotation import flotation_gradient
-
-    state = specimen.state
-    names = list(specimen.spec.grading.names)
-    fine = np.isin(np.asarray(state.fraction), [k for k, name in enumerate(names) if name in part["fines"]])
-    radii = np.asarray(state.radius, float)
-    n, gs = part["porosity"], part["specific_gravity"]
-    return tuple(flotation_gradient(float(r), radii, n, specific_gravity=gs)
-                 for r in (radii[fine].min(), radii[fine].max()))
-
-
 def experiment_section() -> list[str]:
     """Part (b)'s row and (c)'s on the same specimen: erodem's predicted gradients with their
     brackets, beside the experiment's 0.38, the seed model's 4.0 / 10 and the element's own
@@ -577,11 +560,15 @@ def experiment_section() -> list[str]:
         from erodem.specimen.io import load_specimen
         from erodem.specimen.stress import stress_partition
 
+        from erodem.assess.cli import specimen_free_fines
+
         grains = load_specimen(specimen)
-        part = stress_partition(grains).to_dict()
-        low, high = free_fines_gradients(grains, part)
+        stress = stress_partition(grains)
+        part, free = stress.to_dict(), specimen_free_fines(grains, stress)
         gradients = (f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} "
-                     f"(alpha {part['alpha']:.3f}) | {low:.2f}-{high:.2f}")
+                     f"(alpha {part['alpha']:.3f}) | {free['free_fine_gradient_smallest']:.2f}-"
+                     f"{free['free_fine_gradient_largest']:.2f} (their drag share "
+                     f"{100.0 * free['fines_drag_share']:.0f} %)")
     else:
         gradients = "(specimen not here) | | "
     rows = ["| run | initiation | skeleton deformation (failure) | experiment | seed model / 10 | "

@@ -79,3 +79,41 @@ def test_bad_arguments_are_refused_naming_them(kwargs, words):
     args = {"radius": 1e-3, "radii": np.full(10, 1e-3), "porosity": 0.4} | kwargs
     with pytest.raises(ValueError, match=words):
         flotation_gradient(**args)
+
+
+def test_the_free_fines_of_a_gap_graded_bed_take_most_of_the_drag_and_float_below_terzaghi():
+    """free_fines (what ``erodem assess SPECIMEN.h5`` prints): the seed's size ratio puts ~96 %
+    of the drag on fines that are 20 % of the solids, and they float between their smallest
+    and largest grain's gradients, both below Terzaghi's; each gradient is flotation_gradient's."""
+    from erodem.assess.assessment import SpecimenAssessment, free_fines_line
+    from erodem.coupling.flotation import free_fines
+
+    bed, n = _gap_graded_bed(np.random.default_rng(4)), 0.25
+    fine = bed < 1e-3
+    f = free_fines(bed, fine, n)
+    assert 0.9 < f["fines_drag_share"] < 1.0
+    assert f["free_fine_gradient_smallest"] == flotation_gradient(bed[fine].min(), bed, n)
+    assert f["free_fine_gradient_smallest"] < f["free_fine_gradient_largest"] < 1.65 * (1.0 - n)
+    assert f["free_fine_diameter_largest_m"] == 2.0 * bed[fine].max()
+    line = free_fines_line(f)
+    assert line.startswith(f"Fines touching nothing float at i = {f['free_fine_gradient_smallest']:.3g}")
+    assert f"{100 * f['fines_drag_share']:.3g} % of the drag (di_felice, with the pressure-gradient force" in line
+
+    class _Stress:  # the partition's face SpecimenAssessment needs
+        def to_dict(self):
+            return {"alpha": 0.01}
+
+        def table(self):
+            return "stress"
+
+    class _Grading:
+        def to_dict(self):
+            return {"verdicts": {}}
+
+        def table(self):
+            return "grading"
+
+    a = SpecimenAssessment(stress=_Stress(), grading=_Grading(), source="x.h5", free_fines=f)
+    assert a.to_dict()["free_fines"] == f and a.table() == f"Specimen: x.h5\n\nstress\n\n{line}\n\ngrading"
+    with pytest.raises(ValueError, match="selects no grain"):
+        free_fines(bed, np.zeros_like(fine), n)

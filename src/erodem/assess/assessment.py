@@ -339,11 +339,15 @@ class SpecimenAssessment:
         :func:`assess` of the specimen's grading curve.
     source : str
         The specimen file.
+    free_fines : dict or None
+        :func:`erodem.coupling.flotation.free_fines` of its fines: the gradients at which
+        those touching nothing float under the run's coupling, and their share of the drag.
     """
 
     stress: object
     grading: Assessment
     source: str = ""
+    free_fines: dict | None = None
 
     def to_dict(self) -> dict:
         """One JSON object: the stress keys of issue 22 (``stress_share_by_fraction``,
@@ -351,15 +355,30 @@ class SpecimenAssessment:
         grading's keys (:meth:`Assessment.to_dict`) beside them."""
         out = self.grading.to_dict()
         out.update(self.stress.to_dict())
+        if self.free_fines is not None:
+            out["free_fines"] = dict(self.free_fines)
         out["source"] = self.source
         return out
 
     def table(self) -> str:
-        """The stress partition's table, then the grading's."""
-        return f"Specimen: {self.source}\n\n{self.stress.table()}\n\n{self.grading.table()}"
+        """The stress partition's table, the free fines' gradients, then the grading's."""
+        parts = [f"Specimen: {self.source}", self.stress.table()]
+        if self.free_fines is not None:
+            parts.append(free_fines_line(self.free_fines))
+        return "\n\n".join(parts + [self.grading.table()])
 
 
-def assess_specimen(stress, fractions, source: str = "") -> SpecimenAssessment:
+def free_fines_line(f: dict) -> str:
+    """The free fines' gradients in one sentence (:class:`SpecimenAssessment`'s table)."""
+    force = "with the pressure-gradient force" if f["pressure_gradient_force"] else "drag alone"
+    return (f"Fines touching nothing float at i = {f['free_fine_gradient_smallest']:.3g} (the smallest, "
+            f"{f['free_fine_diameter_smallest_m'] / M_PER_MM:.3g} mm) to {f['free_fine_gradient_largest']:.3g} "
+            f"(the largest, {f['free_fine_diameter_largest_m'] / M_PER_MM:.3g} mm): they take "
+            f"{100.0 * f['fines_drag_share']:.3g} % of the drag ({f['drag']}, {force}; "
+            f"docs/assessment.md, \"Where the seepage force goes\").")
+
+
+def assess_specimen(stress, fractions, source: str = "", free_fines: dict | None = None) -> SpecimenAssessment:
     """Assess a specimen from its stress partition and its grading.
 
     Parameters
@@ -371,10 +390,12 @@ def assess_specimen(stress, fractions, source: str = "") -> SpecimenAssessment:
         The specimen's grading (``specimen.spec.grading.fractions``), diameters in m.
     source : str
         The specimen file, kept on the result.
+    free_fines : dict, optional
+        :func:`erodem.coupling.flotation.free_fines` of the specimen's fines, kept on the result.
     """
     curve = GradingCurve.from_fractions(fractions, source=source, field="grading")
     grading = assess(curve, porosity=stress.porosity, specific_gravity=stress.specific_gravity)
-    return SpecimenAssessment(stress=stress, grading=grading, source=source)
+    return SpecimenAssessment(stress=stress, grading=grading, source=source, free_fines=free_fines)
 
 
 def _try(compute):

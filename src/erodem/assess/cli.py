@@ -110,4 +110,20 @@ def _assess_specimen(path, args):
                                f"leave it out for a .h5 specimen file")
     specimen = load_specimen(path)
     stress = dataclasses.replace(stress_partition(specimen), source=str(path))
-    return assess_specimen(stress, specimen.spec.grading.fractions, source=str(path))
+    return assess_specimen(stress, specimen.spec.grading.fractions, source=str(path),
+                           free_fines=specimen_free_fines(specimen, stress))
+
+
+def specimen_free_fines(specimen, stress) -> dict | None:
+    """:func:`erodem.coupling.flotation.free_fines` of the specimen's fines (the fractions
+    ``stress.fines`` names), at its measured porosity and G_s; None without fines."""
+    import numpy as np
+
+    from erodem.coupling.flotation import free_fines
+
+    names = list(specimen.spec.grading.names)
+    fine = np.isin(np.asarray(specimen.state.fraction), [k for k, n in enumerate(names) if n in stress.fines])
+    if not fine.any() or fine.all():
+        return None
+    return free_fines(np.asarray(specimen.state.radius, float), fine, stress.porosity,
+                      specific_gravity=stress.specific_gravity)

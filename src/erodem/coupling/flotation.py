@@ -133,3 +133,40 @@ def flotation_gradient(radius: float, radii, porosity: float, *, specific_gravit
             raise ValueError(f"a grain of radius {radius:g} m is not lifted below i = {MAX_GRADIENT:g}")
         high *= SLIP_WIDEN
     return gradient(brentq(excess, 0.0, high, xtol=1e-300, rtol=1e-13))
+
+
+def drag_share(share_of, radii, porosity: float, slip: float, *, fluid_density: float = 1000.0,
+               fluid_viscosity: float = 1e-3, drag: str = "di_felice") -> float:
+    """The share [-] of a bed's drag at ``slip`` [m s-1] on the grains where ``share_of`` (a
+    boolean mask over ``radii`` [m]) is true."""
+    radii = np.ascontiguousarray(radii, dtype=np.float64)
+    mask = np.asarray(share_of, bool)
+    total = _bed_drag_kernel(drag)
+    whole = total(slip, radii, porosity, fluid_density, fluid_viscosity)
+    return total(slip, np.ascontiguousarray(radii[mask]), porosity, fluid_density, fluid_viscosity) / whole
+
+
+def free_fines(radii, fine, porosity: float, *, specific_gravity: float = 2.65, at_gradient: float = 0.5,
+               **coupling) -> dict:
+    """What the seepage force does to a bed's fines touching nothing (``fine``: a boolean mask
+    over ``radii`` [m]): ``fines_drag_share`` at ``at_gradient`` (a share of the bed's drag),
+    ``free_fine_gradient_smallest`` and ``_largest`` (where its smallest and largest fine
+    float, :func:`flotation_gradient`) and their diameters [m], with the coupling they hold for (``drag`` and
+    ``pressure_gradient_force``, the run's defaults unless given)."""
+    radii = np.asarray(radii, float)
+    fine = np.asarray(fine, bool)
+    if not fine.any():
+        raise ValueError("free_fines: the mask selects no grain")
+    drag = coupling.get("drag", "di_felice")
+    fluid = {k: coupling[k] for k in ("fluid_density", "fluid_viscosity") if k in coupling}
+    slip = bed_slip(at_gradient, radii, porosity, drag=drag, **fluid,
+                    **({"gravity": coupling["gravity"]} if "gravity" in coupling else {}))
+    out = {"fines_drag_share": drag_share(fine, radii, porosity, slip, drag=drag, **fluid),
+           "free_fine_gradient_smallest": flotation_gradient(float(radii[fine].min()), radii, porosity,
+                                                             specific_gravity=specific_gravity, **coupling),
+           "free_fine_gradient_largest": flotation_gradient(float(radii[fine].max()), radii, porosity,
+                                                            specific_gravity=specific_gravity, **coupling),
+           "free_fine_diameter_smallest_m": 2.0 * float(radii[fine].min()),
+           "free_fine_diameter_largest_m": 2.0 * float(radii[fine].max()),
+           "drag": drag, "pressure_gradient_force": coupling.get("pressure_gradient_force", True)}
+    return out
