@@ -97,7 +97,10 @@ def test_the_free_fines_of_a_gap_graded_bed_take_most_of_the_drag_and_float_belo
     assert f["free_fine_diameter_largest_m"] == 2.0 * bed[fine].max()
     line = free_fines_line(f)
     assert line.startswith(f"Fines touching nothing float at i = {f['free_fine_gradient_smallest']:.3g}")
-    assert f"{100 * f['fines_drag_share']:.3g} % of the drag (di_felice, with the pressure-gradient force" in line
+    assert f"{100 * f['fines_drag_share']:.3g} % of the drag at i = 0.5 (di_felice, with the pressure-gradient force" in line
+    one_size = free_fines(np.where(fine, 0.375e-3, bed), fine, n)  # a fraction of one size: one gradient
+    assert free_fines_line(one_size).startswith(
+        f"Fines touching nothing float at i = {one_size['free_fine_gradient_smallest']:.3g} (0.75 mm): they take")
 
     class _Stress:  # the partition's face SpecimenAssessment needs
         def to_dict(self):

@@ -371,11 +371,12 @@ class SpecimenAssessment:
 def free_fines_line(f: dict) -> str:
     """The free fines' gradients in one sentence (:class:`SpecimenAssessment`'s table)."""
     force = "with the pressure-gradient force" if f["pressure_gradient_force"] else "drag alone"
-    return (f"Fines touching nothing float at i = {f['free_fine_gradient_smallest']:.3g} (the smallest, "
-            f"{f['free_fine_diameter_smallest_m'] / M_PER_MM:.3g} mm) to {f['free_fine_gradient_largest']:.3g} "
-            f"(the largest, {f['free_fine_diameter_largest_m'] / M_PER_MM:.3g} mm): they take "
-            f"{100.0 * f['fines_drag_share']:.3g} % of the drag ({f['drag']}, {force}; "
-            f"docs/assessment.md, \"Where the seepage force goes\").")
+    low, high = f["free_fine_diameter_smallest_m"] / M_PER_MM, f["free_fine_diameter_largest_m"] / M_PER_MM
+    where = (f"i = {f['free_fine_gradient_smallest']:.3g} (the smallest, {low:.3g} mm) to "
+             f"{f['free_fine_gradient_largest']:.3g} (the largest, {high:.3g} mm)" if f"{low:.3g}" != f"{high:.3g}"
+             else f"i = {f['free_fine_gradient_smallest']:.3g} ({low:.3g} mm)")
+    return (f"Fines touching nothing float at {where}: they take {100.0 * f['fines_drag_share']:.3g} % of "
+            f"the drag at i = 0.5 ({f['drag']}, {force}; docs/assessment.md, \"Where the seepage force goes\").")
 
 
 def assess_specimen(stress, fractions, source: str = "", free_fines: dict | None = None) -> SpecimenAssessment:
