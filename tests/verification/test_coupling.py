@@ -3,6 +3,8 @@
 * fixed bed: superficial velocity = root of the 1-D momentum balance, laminar and inertial;
 * single grain settling in still water: terminal velocity of the drag law;
 * Terzaghi heave of a uniform bed at i_c = (G_s - 1)(1 - n);
+* free fines in a fixed bed of grains ten times their size: lifted at the flotation gradient
+  of erodem.coupling.flotation (the drag shared as the law shares it, not by volume);
 * force balance grains <-> fluid at an exchange;
 * erosion bookkeeping: grains in the domain + eroded = initial, exactly.
 """
@@ -505,3 +507,91 @@ def test_eroded_grains_are_booked_and_mass_is_conserved():
     assert model.weights.n_grains == model.state.n
     assert engine.fluid_u.shape == (model.state.n, 3)
     assert seen == sorted(seen, reverse=True) and model.state.n <= seen[-1]
+
+
+# ----------------------------------------------------------------- free fines in a fixed bed
+FLOAT_D_COARSE, FLOAT_D_FINE = 2.5e-3, 0.25e-3  # the seed's size ratio of 10
+#: the coupled model's water against the flotation module's once the drag coefficient has
+#: converged (10 exchanges: u / w - 1 = 1.3e-4 there, rising 5e-6 an exchange as the fines move)
+FLOAT_RTOL = 1e-3
+#: exchanges to the converged drag coefficient, then the exchanges the fines are watched over
+FLOAT_SETTLE_EXCHANGES, FLOAT_WATCH_EXCHANGES = 10, 10
+#: the fines' acceleration against the force balance at their mean velocity over the watch
+#: (measured: 0.05-0.25 % at 0.8, 0.97, 1.03 and 1.2 x the flotation gradient)
+FLOAT_ACCEL_RTOL = 0.01
+#: how far from the flotation gradient the fines' velocity must already point its way: the
+#: first exchange, at the still-water drag coefficient, overshoots the flow and lifts them
+#: (at 0.97 x they still rise after 20 exchanges, slowing at the balance's rate)
+FLOAT_SIGN_MARGIN = 0.1
+#: DEM step [s]: below the fines' critical step with the heave bed's contacts (1.66e-6 s)
+FLOAT_DT = 1e-6
+
+
+def _free_fines_in_a_fixed_bed(ratio):
+    """Fixed columns of 2.5 mm grains (the heave bed, one fluid cell over the bed, so every
+    grain sees its porosity) with free 0.25 mm fines at rest in the column gaps, at their
+    neck heights, touching nothing; loaded at ``ratio`` x the fines' flotation gradient
+    (erodem.coupling.flotation) from the first exchange. Returns the model once its drag
+    coefficient has converged, the flotation gradient, the bed's porosity and the fines' mask."""
+    from erodem.coupling.flotation import flotation_gradient
+
+    height = HEAVE_LAYERS * FLOAT_D_COARSE
+    grid = FluidGrid(radius=HEAVE_R, sample_height=height, cell_size=height, headroom=0.0, n_lateral=1)
+    coarse = _column_lattice(HEAVE_R, height, FLOAT_D_COARSE, gap=0.01, triangular=True)
+    s = FLOAT_D_COARSE * 1.01
+    holes = coarse[coarse[:, 2] == coarse[0, 2]][:, :2] + s * np.array([0.5, math.sqrt(3.0) / 6.0])
+    holes = holes[np.hypot(holes[:, 0], holes[:, 1]) < HEAVE_R - 1.5 * FLOAT_D_COARSE]
+    fines = np.array([(p, q, k * FLOAT_D_COARSE) for k in range(1, HEAVE_LAYERS) for p, q in holes])
+    x = np.vstack([coarse, fines])
+    radius = np.r_[np.full(len(coarse), 0.5 * FLOAT_D_COARSE), np.full(len(fines), 0.5 * FLOAT_D_FINE)]
+    fixed = np.r_[np.ones(len(coarse), int), np.zeros(len(fines), int)]
+    state = ParticleState.from_arrays(x, radius, RHO_S, friction=0.5, fixed=fixed)
+    engine = DEMEngine(state, WallSet.container(2 * HEAVE_R, friction=0.0),
+                       LinearContactModel(effective_modulus=1e7), dt=FLOAT_DT, local_damping=0.0)
+    volume = grid.container_area * height
+    n = 1.0 - float(state.volume.sum()) / volume
+    i_float = flotation_gradient(0.5 * FLOAT_D_FINE, radius, n, specific_gravity=RHO_S / RHO_F,
+                                 fluid_density=RHO_F, fluid_viscosity=MU_F, gravity=G)
+    model = CoupledModel(engine, grid, PorousFlowSolver(grid, mode="darcy"), interval=HEAVE_INTERVAL,
+                         gradient=ratio * i_float)
+    model.advance(FLOAT_SETTLE_EXCHANGES * HEAVE_INTERVAL * FLOAT_DT)
+    return model, i_float, n, fixed == 0
+
+
+@pytest.mark.parametrize("ratio", [0.8, 0.97, 1.03, 1.2])
+def test_free_fines_in_a_fixed_bed_float_at_the_flotation_gradient(ratio):
+    """The coupled model shares the seepage force as erodem.coupling.flotation says: at its
+    first exchange the water's slip through a fixed bed of grains ten times the fines' size is
+    the module's, each fine's pressure-gradient force and buoyancy is its volume's, so its
+    net force is the module's balance, and the free fines sink below their flotation
+    gradient and rise above it. That gradient is a fraction of the bed's Terzaghi gradient:
+    the fines take most of the drag per unit of their volume."""
+    from erodem.coupling.flotation import bed_slip
+
+    model, i_float, n, free = _free_fines_in_a_fixed_bed(ratio)
+    eng, state = model.engine, model.state
+    i = ratio * i_float
+    assert free.sum() > 100 and i_float < 0.8 * (RHO_S / RHO_F - 1.0) * (1.0 - n)
+    assert model.porosity[0, 0, 0] == pytest.approx(n, rel=1e-12)
+    assert np.all(eng.fluid_n[free] == model.porosity[0, 0, 0])
+    radius = np.asarray(state.radius)
+    w = bed_slip(i, radius, n, fluid_density=RHO_F, fluid_viscosity=MU_F, gravity=G)
+    u = np.asarray(eng.fluid_u)[free]
+    assert np.allclose(u[:, 2], w, rtol=FLOAT_RTOL) and np.allclose(u[:, :2], 0.0, atol=1e-9 * w)
+    r = 0.5 * FLOAT_D_FINE
+    v_p = 4.0 / 3.0 * math.pi * r ** 3
+    static = np.asarray(eng.f_ext)[free, 2]  # the pressure-gradient force and buoyancy [N]
+    assert np.allclose(static, v_p * (i + 1.0) * RHO_F * G, rtol=FLOAT_RTOL)
+    # at rest the fine's net force is the module's balance: zero at ratio 1
+    at_rest = static[0] + di_felice_drag(0.0, 0.0, w, n, r, RHO_F, MU_F)[2] - v_p * RHO_S * G
+    assert np.sign(at_rest) == np.sign(ratio - 1.0)
+    # and the fines move off at that balance, their drag taken at their own slip u - v
+    v0 = np.asarray(state.v)[free, 2].copy()
+    dt = FLOAT_WATCH_EXCHANGES * HEAVE_INTERVAL * FLOAT_DT
+    model.advance(dt)
+    v1 = np.asarray(state.v)[free, 2]
+    if abs(ratio - 1.0) >= FLOAT_SIGN_MARGIN:
+        assert np.all(np.sign(v1) == np.sign(ratio - 1.0))
+    slip = float(u[0, 2] - 0.5 * (v0[0] + v1[0]))
+    force = static[0] + di_felice_drag(0.0, 0.0, slip, n, r, RHO_F, MU_F)[2] - v_p * RHO_S * G
+    assert (v1[0] - v0[0]) / dt == pytest.approx(force / (RHO_S * v_p), rel=FLOAT_ACCEL_RTOL)
