@@ -43,12 +43,24 @@ from numba import njit
 from scipy.optimize import brentq
 
 from erodem.coupling.drag import drag_law
+from erodem.units import (
+    QUARTZ_DENSITY_KG_M3,
+    STANDARD_GRAVITY_M_S2,
+    WATER_DENSITY_KG_M3,
+    WATER_VISCOSITY_PA_S,
+)
+
+#: quartz in water [-], the study's and the seed's G_s
+QUARTZ_SPECIFIC_GRAVITY = QUARTZ_DENSITY_KG_M3 / WATER_DENSITY_KG_M3
 
 #: the search for the slip that carries a gradient's force: the first upper end [m s-1], the
 #: factor it widens by, and the largest [m s-1] (the drag is zero at zero slip)
 SLIP_START, SLIP_WIDEN, SLIP_MAX = 1e-9, 10.0, 1e3
 #: the largest gradient searched for a grain's lift-off [-]
 MAX_GRADIENT = 100.0
+#: the gradient the fines' share of the drag is read at [-]: within the range where fines
+#: float; the share moves little with it while the fines' Re_p stays near or below 1
+DRAG_SHARE_GRADIENT = 0.5
 
 _BED_DRAG = {}
 
@@ -70,8 +82,8 @@ def _bed_drag_kernel(name: str):
     return _BED_DRAG[name]
 
 
-def bed_slip(gradient: float, radii, porosity: float, *, fluid_density: float = 1000.0,
-             fluid_viscosity: float = 1e-3, gravity: float = 9.81, drag: str = "di_felice") -> float:
+def bed_slip(gradient: float, radii, porosity: float, *, fluid_density: float = WATER_DENSITY_KG_M3,
+             fluid_viscosity: float = WATER_VISCOSITY_PA_S, gravity: float = STANDARD_GRAVITY_M_S2, drag: str = "di_felice") -> float:
     """The interstitial slip w [m s-1] at which the drag on a bed of grains ``radii`` [m]
     (uniform ``porosity`` [-]) carries the gradient's n i rho_f g per unit volume of bed."""
     radii = np.ascontiguousarray(radii, dtype=np.float64)
@@ -92,8 +104,8 @@ def bed_slip(gradient: float, radii, porosity: float, *, fluid_density: float = 
     return brentq(short, 0.0, high, xtol=1e-300, rtol=1e-12)
 
 
-def flotation_gradient(radius: float, radii, porosity: float, *, specific_gravity: float = 2.65,
-                       fluid_density: float = 1000.0, fluid_viscosity: float = 1e-3, gravity: float = 9.81,
+def flotation_gradient(radius: float, radii, porosity: float, *, specific_gravity: float = QUARTZ_SPECIFIC_GRAVITY,
+                       fluid_density: float = WATER_DENSITY_KG_M3, fluid_viscosity: float = WATER_VISCOSITY_PA_S, gravity: float = STANDARD_GRAVITY_M_S2,
                        drag: str = "di_felice", pressure_gradient_force: bool = True) -> float:
     """The upward gradient [-] that lifts a grain of ``radius`` [m] touching nothing in a bed of
     grains ``radii`` [m] of uniform ``porosity`` [-], under erodem's coupling (module
@@ -135,8 +147,8 @@ def flotation_gradient(radius: float, radii, porosity: float, *, specific_gravit
     return gradient(brentq(excess, 0.0, high, xtol=1e-300, rtol=1e-13))
 
 
-def drag_share(share_of, radii, porosity: float, slip: float, *, fluid_density: float = 1000.0,
-               fluid_viscosity: float = 1e-3, drag: str = "di_felice") -> float:
+def drag_share(share_of, radii, porosity: float, slip: float, *, fluid_density: float = WATER_DENSITY_KG_M3,
+               fluid_viscosity: float = WATER_VISCOSITY_PA_S, drag: str = "di_felice") -> float:
     """The share [-] of a bed's drag at ``slip`` [m s-1] on the grains where ``share_of`` (a
     boolean mask over ``radii`` [m]) is true."""
     radii = np.ascontiguousarray(radii, dtype=np.float64)
@@ -146,7 +158,8 @@ def drag_share(share_of, radii, porosity: float, slip: float, *, fluid_density: 
     return total(slip, np.ascontiguousarray(radii[mask]), porosity, fluid_density, fluid_viscosity) / whole
 
 
-def free_fines(radii, fine, porosity: float, *, specific_gravity: float = 2.65, at_gradient: float = 0.5,
+def free_fines(radii, fine, porosity: float, *, specific_gravity: float = QUARTZ_SPECIFIC_GRAVITY,
+               at_gradient: float = DRAG_SHARE_GRADIENT,
                **coupling) -> dict:
     """What the seepage force does to a bed's fines touching nothing (``fine``: a boolean mask
     over ``radii`` [m]): ``fines_drag_share`` at ``at_gradient`` (a share of the bed's drag),
