@@ -120,3 +120,25 @@ def test_the_free_fines_of_a_gap_graded_bed_take_most_of_the_drag_and_float_belo
     assert a.to_dict()["free_fines"] == f and a.table() == f"Specimen: x.h5\n\nstress\n\n{line}\n\ngrading"
     with pytest.raises(ValueError, match="selects no grain"):
         free_fines(bed, np.zeros_like(fine), n)
+
+
+def test_a_specimens_fines_are_the_fractions_its_stress_partition_names():
+    """``erodem assess SPECIMEN.h5``'s free fines: the grains of the fractions the partition
+    counts as fines (by name, through the grains' fraction indices); none for a specimen of one
+    fraction, whose grains are all or none of them fines."""
+    from types import SimpleNamespace
+
+    from erodem.assess.cli import specimen_free_fines
+    from erodem.coupling.flotation import free_fines
+
+    bed = _gap_graded_bed(np.random.default_rng(5))
+    fraction = (bed < 1e-3).astype(int)  # 0 coarse, 1 fine
+    grading = SimpleNamespace(names=["coarse", "fine"])
+    specimen = SimpleNamespace(spec=SimpleNamespace(grading=grading),
+                               state=SimpleNamespace(radius=bed, fraction=fraction))
+    stress = SimpleNamespace(fines=["fine"], porosity=0.3, specific_gravity=2.65)
+    assert specimen_free_fines(specimen, stress) == free_fines(bed, fraction == 1, 0.3, specific_gravity=2.65)
+    assert specimen_free_fines(specimen, SimpleNamespace(fines=[], porosity=0.3, specific_gravity=2.65)) is None
+    one = SimpleNamespace(spec=SimpleNamespace(grading=SimpleNamespace(names=["fine"])),
+                          state=SimpleNamespace(radius=bed, fraction=np.zeros_like(fraction)))
+    assert specimen_free_fines(one, stress) is None
