@@ -82,6 +82,17 @@ def _bed_drag_kernel(name: str):
     return _BED_DRAG[name]
 
 
+def _upper_slip(below, limit_message: str) -> float:
+    """The first slip of SLIP_START x SLIP_WIDEN^k [m s-1] at which ``below(w)`` is False:
+    the upper end of a root's bracket (zero slip is the lower); ValueError past SLIP_MAX."""
+    high = SLIP_START
+    while below(high):
+        if high > SLIP_MAX:
+            raise ValueError(limit_message)
+        high *= SLIP_WIDEN
+    return high
+
+
 def bed_slip(gradient: float, radii, porosity: float, *, fluid_density: float = WATER_DENSITY_KG_M3,
              fluid_viscosity: float = WATER_VISCOSITY_PA_S, gravity: float = STANDARD_GRAVITY_M_S2, drag: str = "di_felice") -> float:
     """The interstitial slip w [m s-1] at which the drag on a bed of grains ``radii`` [m]
@@ -96,11 +107,8 @@ def bed_slip(gradient: float, radii, porosity: float, *, fluid_density: float = 
     def short(w):  # the gradient's force the drag at slip w leaves uncarried [N]
         return need - total(w, radii, porosity, fluid_density, fluid_viscosity)
 
-    high = SLIP_START
-    while short(high) > 0.0:
-        if high > SLIP_MAX:
-            raise ValueError(f"i = {gradient:g}: the drag law {drag!r} carries it at no slip up to {SLIP_MAX:g} m/s")
-        high *= SLIP_WIDEN
+    high = _upper_slip(lambda w: short(w) > 0.0,
+                       f"i = {gradient:g}: the drag law {drag!r} carries it at no slip up to {SLIP_MAX:g} m/s")
     return brentq(short, 0.0, high, xtol=1e-300, rtol=1e-12)
 
 
@@ -139,11 +147,16 @@ def flotation_gradient(radius: float, radii, porosity: float, *, specific_gravit
             lift += v_p * gradient(w) * unit
         return lift - weight
 
-    high = SLIP_START
-    while excess(high) < 0.0:
-        if high > SLIP_MAX or gradient(high) > MAX_GRADIENT:
-            raise ValueError(f"a grain of radius {radius:g} m is not lifted below i = {MAX_GRADIENT:g}")
-        high *= SLIP_WIDEN
+    unlifted = f"a grain of radius {radius:g} m is not lifted below i = {MAX_GRADIENT:g}"
+
+    def below(w):  # not yet lifted at slip w (and within the gradients searched)
+        if excess(w) >= 0.0:
+            return False
+        if gradient(w) > MAX_GRADIENT:
+            raise ValueError(unlifted)
+        return True
+
+    high = _upper_slip(below, unlifted)
     return gradient(brentq(excess, 0.0, high, xtol=1e-300, rtol=1e-13))
 
 
@@ -159,27 +172,29 @@ def drag_share(share_of, radii, porosity: float, slip: float, *, fluid_density: 
 
 
 def free_fines(radii, fine, porosity: float, *, specific_gravity: float = QUARTZ_SPECIFIC_GRAVITY,
-               at_gradient: float = DRAG_SHARE_GRADIENT,
-               **coupling) -> dict:
+               at_gradient: float = DRAG_SHARE_GRADIENT, fluid_density: float = WATER_DENSITY_KG_M3,
+               fluid_viscosity: float = WATER_VISCOSITY_PA_S, gravity: float = STANDARD_GRAVITY_M_S2,
+               drag: str = "di_felice", pressure_gradient_force: bool = True) -> dict:
     """What the seepage force does to a bed's fines touching nothing (``fine``: a boolean mask
     over ``radii`` [m]): ``fines_drag_share`` at ``at_gradient`` (a share of the bed's drag),
     ``free_fine_gradient_smallest`` and ``_largest`` (where its smallest and largest fine
-    float, :func:`flotation_gradient`) and their diameters [m], with the coupling they hold for (``drag`` and
-    ``pressure_gradient_force``, the run's defaults unless given)."""
+    float, :func:`flotation_gradient`) and their diameters [m], with the coupling they hold
+    for (``drag``, ``pressure_gradient_force``; the run's defaults unless given)."""
     radii = np.asarray(radii, float)
     fine = np.asarray(fine, bool)
     if not fine.any():
         raise ValueError("free_fines: the mask selects no grain")
-    drag = coupling.get("drag", "di_felice")
-    fluid = {k: coupling[k] for k in ("fluid_density", "fluid_viscosity") if k in coupling}
-    slip = bed_slip(at_gradient, radii, porosity, drag=drag, **fluid,
-                    **({"gravity": coupling["gravity"]} if "gravity" in coupling else {}))
-    out = {"fines_drag_share": drag_share(fine, radii, porosity, slip, drag=drag, **fluid),
-           "free_fine_gradient_smallest": flotation_gradient(float(radii[fine].min()), radii, porosity,
-                                                             specific_gravity=specific_gravity, **coupling),
-           "free_fine_gradient_largest": flotation_gradient(float(radii[fine].max()), radii, porosity,
-                                                            specific_gravity=specific_gravity, **coupling),
-           "free_fine_diameter_smallest_m": 2.0 * float(radii[fine].min()),
-           "free_fine_diameter_largest_m": 2.0 * float(radii[fine].max()),
-           "drag": drag, "pressure_gradient_force": coupling.get("pressure_gradient_force", True)}
-    return out
+    fluid = {"fluid_density": fluid_density, "fluid_viscosity": fluid_viscosity}
+    slip = bed_slip(at_gradient, radii, porosity, gravity=gravity, drag=drag, **fluid)
+    smallest, largest = float(radii[fine].min()), float(radii[fine].max())
+
+    def floats_at(r):
+        return flotation_gradient(r, radii, porosity, specific_gravity=specific_gravity, gravity=gravity,
+                                  drag=drag, pressure_gradient_force=pressure_gradient_force, **fluid)
+
+    return {"fines_drag_share": drag_share(fine, radii, porosity, slip, drag=drag, **fluid),
+            "free_fine_gradient_smallest": floats_at(smallest),
+            "free_fine_gradient_largest": floats_at(largest),
+            "free_fine_diameter_smallest_m": 2.0 * smallest,
+            "free_fine_diameter_largest_m": 2.0 * largest,
+            "drag": drag, "pressure_gradient_force": pressure_gradient_force}
