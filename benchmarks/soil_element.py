@@ -415,6 +415,118 @@ def write_extracts() -> list[Path]:
     return out
 
 
+#: the fines' vertical velocity at each snapshot of the experiment and of its still run, kept as
+#: the snapshots are pruned (a run keeps its last few): written by :func:`record_fines_velocity`
+FINES_VELOCITY = EXTRACTS / "experiment-fines-velocity.csv"
+#: the fines' diameter bands [m] of that record: the experiment's 0.5-1.0 mm fines in fifths,
+#: each with its own flotation gradient (erodem.coupling.flotation)
+FINE_BANDS_M = (0.5e-3, 0.6e-3, 0.7e-3, 0.8e-3, 0.9e-3, 1.0e-3)
+FINES_VELOCITY_RUNS = ("experiment", "experiment-still")
+
+
+def _fines_velocity_columns() -> list[str]:
+    bands = [f"{a * 1e3:.1f}-{b * 1e3:.1f}mm" for a, b in zip(FINE_BANDS_M, FINE_BANDS_M[1:])]
+    return (["run", "time_s", "gradient", "fines_mean_vz_mm_s", "fines_up_percent"]
+            + [f"vz_mm_s_{b}" for b in bands] + [f"up_percent_{b}" for b in bands])
+
+
+def record_fines_velocity() -> Path | None:
+    """Add to :data:`FINES_VELOCITY` the snapshots of :data:`FINES_VELOCITY_RUNS` it lacks: at
+    each, the gradient the series had, the fines' mean vertical velocity [mm/s] (positive: up)
+    and the share of them moving up [%], for all fines and for each band of
+    :data:`FINE_BANDS_M`. Every fine counts, not six tracked ones, so initiation reads as the
+    fines turning from settling to rising."""
+    import csv
+
+    import h5py
+    import numpy as np
+
+    from erodem.monitors import fine_fraction_of
+
+    columns = _fines_velocity_columns()
+    rows = {}
+    if FINES_VELOCITY.exists():
+        with open(FINES_VELOCITY, newline="") as fh:
+            rows = {(r["run"], r["time_s"]): r for r in csv.DictReader(fh)}
+    added = 0
+    for name in FINES_VELOCITY_RUNS:
+        series = _series(name)
+        if series is None:
+            continue
+        s = _float_series(series)
+        for snap in sorted((RUNS / name / "snapshots").glob("snapshot_*.h5")):
+            with h5py.File(snap, "r") as f:
+                t = float(f.attrs["time [s]"])
+                key = (name, f"{t:.4g}")
+                if key in rows:
+                    continue
+                radius, v = f["grains/radius"][:], f["grains/velocity"][:]
+                fraction = f["grains/fraction"][:]
+            fine = fraction == fine_fraction_of(fraction, radius)
+            vz, d = v[fine, 2], 2.0 * radius[fine]
+            row = {"run": name, "time_s": f"{t:.4g}",
+                   "gradient": f"{s['gradient'][min(np.searchsorted(s['time'], t * (1 - 1e-9)), len(s['time']) - 1)]:g}",
+                   "fines_mean_vz_mm_s": f"{vz.mean() * 1e3:.4g}", "fines_up_percent": f"{100.0 * (vz > 0).mean():.4g}"}
+            for i, (a, b) in enumerate(zip(FINE_BANDS_M, FINE_BANDS_M[1:])):
+                band = (d >= a) & (d < b) if i < len(FINE_BANDS_M) - 2 else (d >= a) & (d <= b)
+                tag = columns[5 + i][len("vz_mm_s_"):]
+                row[f"vz_mm_s_{tag}"] = f"{vz[band].mean() * 1e3:.4g}" if band.any() else ""
+                row[f"up_percent_{tag}"] = f"{100.0 * (vz[band] > 0).mean():.4g}" if band.any() else ""
+            rows[key] = row
+            added += 1
+    if not rows:
+        return None
+    if added:
+        EXTRACTS.mkdir(parents=True, exist_ok=True)
+        with open(FINES_VELOCITY, "w", newline="") as fh:
+            w = csv.DictWriter(fh, columns)
+            w.writeheader()
+            for key in sorted(rows, key=lambda k: (FINES_VELOCITY_RUNS.index(k[0]), float(k[1]))):
+                w.writerow(rows[key])
+    return FINES_VELOCITY
+
+
+def fines_velocity_section() -> list[str]:
+    """The record of :func:`record_fines_velocity` as a table: per band, the fines' mean vertical
+    velocity against the band's flotation gradient (the gradient that lifts its mid-size fine
+    touching nothing), the experiment beside its still run at the same time."""
+    import csv
+
+    path = record_fines_velocity()
+    if path is None:
+        return []
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = _fines_velocity_columns()
+    bands = [c[len("vz_mm_s_"):] for c in columns if c.startswith("vz_mm_s_")]
+    floats = [""] * len(bands)
+    specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
+    if specimen.exists():
+        import numpy as np
+
+        from erodem.coupling.flotation import flotation_gradient
+        from erodem.specimen.io import load_specimen
+        from erodem.specimen.stress import stress_partition
+
+        grains = load_specimen(specimen)
+        stress = stress_partition(grains)
+        radii = np.asarray(grains.state.radius, float)
+        floats = [f" (floats at {flotation_gradient(0.25 * (a + b), radii, stress.porosity, specific_gravity=stress.specific_gravity):.2f})"
+                  for a, b in zip(FINE_BANDS_M, FINE_BANDS_M[1:])]
+    head = ("| run | t [s] | i | all fines: mean v_z [mm/s] (moving up [%]) | "
+            + " | ".join(f"{b[:-2]} mm{f}" for b, f in zip(bands, floats)) + " |")
+    out = ["The fines' vertical velocity at the snapshots (every fine, positive up: mean, and the share "
+           "moving up), by diameter band, each band's flotation gradient in its heading; a band rises "
+           "on its own once the gradient passes its flotation gradient. The still run (i = 0 throughout) "
+           "is the settling the experiment's fines would have without the gradient:", "",
+           head, "|" + "---|" * (4 + len(bands))]
+    for r in rows:
+        cells = [f"{r[f'vz_mm_s_{b}']} ({r[f'up_percent_{b}']})" for b in bands]
+        out.append(f"| {r['run']} | {r['time_s']} | {r['gradient']} | {r['fines_mean_vz_mm_s']} "
+                   f"({r['fines_up_percent']}) | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
 def write_report(reading: str = "") -> Path:
     tube = seed_study.EXTRACTS / "settled-pgf.csv"
     rows = ["| variant | lateral boundary | initiation | skeleton deformation | simulated [s] |",
@@ -456,6 +568,7 @@ def write_report(reading: str = "") -> Path:
                   ""]
     parts += ["## (b) The experiment", "", "Specimen:", "", specimen_line("experiment"), ""]
     parts += experiment_section()
+    parts += fines_velocity_section()
     figure = write_outlet_figure()
     if figure is not None:
         parts += ["The outlet velocity at the end of each step against its gradient (the seed's Fig. 13), "
