@@ -402,18 +402,25 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
 pair_forces_serial = serial_twin(pair_forces, "pair_forces_serial")
 
 
-def grain_update_serial(*args):
-    """Placeholder of the serial grain pass in :func:`advance` (bound by :func:`step_kernels`)."""
+def pair_pass(*args):
+    """Placeholder of the pair pass in :func:`advance` (bound by :func:`step_kernels`)."""
     raise NotImplementedError("advance is a template: use step_kernels(drag)")
 
 
-def advance(parallel, nsteps, ctl, params, grains, contacts, walls, fluid, status):
+def grain_pass(*args):
+    """Placeholder of the grain pass in :func:`advance` (bound by :func:`step_kernels`)."""
+    raise NotImplementedError("advance is a template: use step_kernels(drag)")
+
+
+def advance(nsteps, ctl, params, grains, contacts, walls, fluid, status):
     """Advance up to ``nsteps`` steps of ``ctl.dt`` [s]; returns the number done.
 
-    A template: :func:`step_kernels` compiles it, per drag law, calling that law's
-    grain pass. ``parallel`` selects the threaded passes or their serial twins, which run
-    the same chunks (``contacts.chunk_rows``) one after the other and reduce them in the same
-    order: the same bits (:class:`erodem.threads.ExecutionChooser` picks between them).
+    A template: :func:`step_kernels` compiles it twice per drag law, once calling the
+    threaded passes and once their serial twins, which run the same chunks
+    (``contacts.chunk_rows``) one after the other and reduce them in the same order: the
+    same bits (:class:`erodem.threads.ExecutionChooser` picks between them). Each loop is
+    compiled on its first call, so a process that runs only small systems never compiles
+    the threaded passes (the costliest to compile: tests/unit/test_step_kernels.py).
 
     The bundles (:mod:`erodem.integrate.bundles`) and ``params``
     (:class:`~erodem.contact.linear.ContactParams`) hold the engine's arrays
@@ -421,22 +428,35 @@ def advance(parallel, nsteps, ctl, params, grains, contacts, walls, fluid, statu
     (int64[4]) reports why the loop stopped early.
     """
     for step in range(nsteps):
-        if parallel:
-            pair_forces(ctl, params, grains, contacts, status)
-            grain_update(ctl, params, grains, contacts, walls, fluid, status)
-        else:
-            pair_forces_serial(ctl, params, grains, contacts, status)
-            grain_update_serial(ctl, params, grains, contacts, walls, fluid, status)
+        pair_pass(ctl, params, grains, contacts, status)
+        grain_pass(ctl, params, grains, contacts, walls, fluid, status)
         if status[STATUS_BLOWUP] != BLOWUP_NONE or status[STATUS_REBUILD] != 0:
             return step + 1
     return nsteps
 
 
+class StepKernels:
+    """The compiled step loops of one drag law: ``kernels(parallel, nsteps, ...)`` runs
+    :func:`advance` with the threaded passes or with their serial twins.
+
+    Both loops are Numba dispatchers that compile (or load from the disk cache) on their
+    first call, so only the mode a process uses is ever compiled.
+    """
+
+    def __init__(self, parallel_loop, serial_loop):
+        self.parallel_loop = parallel_loop
+        self.serial_loop = serial_loop
+
+    def __call__(self, parallel, nsteps, ctl, params, grains, contacts, walls, fluid, status):
+        loop = self.parallel_loop if parallel else self.serial_loop
+        return loop(nsteps, ctl, params, grains, contacts, walls, fluid, status)
+
+
 @functools.cache
-def step_kernels(drag: str, fast_math: bool = False):
-    """The compiled ``advance`` of the registered drag law ``drag`` (compiled on first use
-    and cached on disk under ``advance__<drag>``, its grain passes under
-    ``grain_update__<drag>[__serial]``).
+def step_kernels(drag: str, fast_math: bool = False) -> StepKernels:
+    """The step loops of the registered drag law ``drag`` (:class:`StepKernels`, each
+    compiled on first use and cached on disk under ``advance__<drag>[__serial]``, its grain
+    passes under ``grain_update__<drag>[__serial]``).
 
     With ``fast_math`` the pair and grain passes are twins compiled with
     :data:`erodem._jit.FASTMATH_FLAGS` (names ending in :data:`erodem._jit.FASTMATH_TAG`,
@@ -444,22 +464,20 @@ def step_kernels(drag: str, fast_math: bool = False):
     round-off (measured in benchmarks/RESULTS.md, "Speed levers"); the exact kernels are the
     default."""
     law = _registered_drag_law(drag).force
-    if not fast_math:
-        parallel_pass = specialise(grain_update, f"grain_update__{drag}", parallel=True,
-                                   drag_law=law)
-        serial_pass = specialise(grain_update, f"grain_update__{drag}__serial", parallel=False,
-                                 drag_law=law)
-        return specialise(advance, f"advance__{drag}", parallel=False,
-                          grain_update=parallel_pass, grain_update_serial=serial_pass)
-    parallel_pass = specialise(grain_update, f"grain_update__{drag}", parallel=True,
-                               fastmath=True, drag_law=law)
-    serial_pass = specialise(grain_update, f"grain_update__{drag}__serial", parallel=False,
-                             fastmath=True, drag_law=law)
-    # the loop itself is exact; the tag in its name keys its cache to the passes' flags
-    return specialise(advance, f"advance__{drag}__{FASTMATH_TAG}", parallel=False,
-                      grain_update=parallel_pass, grain_update_serial=serial_pass,
-                      pair_forces=_pair_forces_fastmath(True),
-                      pair_forces_serial=_pair_forces_fastmath(False))
+    tag = f"__{FASTMATH_TAG}" if fast_math else ""
+    loops = []
+    for parallel, suffix in ((True, ""), (False, "__serial")):
+        grain = specialise(grain_update, f"grain_update__{drag}{suffix}", parallel=parallel,
+                           fastmath=fast_math, drag_law=law)
+        if fast_math:
+            pair = _pair_forces_fastmath(parallel)
+        else:
+            pair = pair_forces if parallel else pair_forces_serial
+        # the loop itself is exact; with fast_math the tag in its name keys its cache to the
+        # passes' flags
+        loops.append(specialise(advance, f"advance__{drag}{suffix}{tag}", parallel=False,
+                                pair_pass=pair, grain_pass=grain))
+    return StepKernels(*loops)
 
 
 @functools.cache
