@@ -256,3 +256,16 @@ def test_a_ramp_ends_at_its_failure_with_stop_after_failure(tmp_path):
     assert summary["simulated_time_s"] == pytest.approx(len(stages) * period, rel=1e-9)
     assert summary["stopped_after_failure"].endswith(f"at the end of i = {failed:g} (loading.stop_after_failure = 0)")
     assert read_series(tmp_path / "timeseries.csv")["gradient"][-1] == failed
+
+
+def test_the_fines_and_coarse_mean_vertical_velocities_are_every_grains(finished_run):
+    """The last row reads the run's final state: the fines' mean v_z, their share moving up
+    and the coarse grains' mean v_z, over every grain still in the domain."""
+    sim, run_dir, _ = finished_run
+    last = {k: v[-1] for k, v in read_series(run_dir / "timeseries.csv").items()}
+    s = sim.model.engine.state
+    fine = s.fraction == sim.books.fine_fraction
+    assert 0 < fine.sum() < s.n
+    assert last["fines_mean_vertical_velocity"] == s.v[fine, 2].mean()
+    assert last["fines_rising_percent"] == 100.0 * np.mean(s.v[fine, 2] > 0.0)
+    assert last["coarse_mean_vertical_velocity"] == s.v[~fine, 2].mean()

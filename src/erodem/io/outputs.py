@@ -67,18 +67,25 @@ class TimeSeriesWriter:
         self._csv = csv.writer(self._fh)
 
     def _truncate(self, t_max: float) -> None:
-        """Keep the header and the complete rows with time <= t_max (drops a torn last line)."""
+        """Keep the complete rows with time <= t_max (drops a torn last line) under this
+        writer's header. A series written by a version with other columns (a run resumed
+        across an upgrade) keeps its rows, each cell under its column's name: a new column
+        is empty up to the resume, a column this version no longer writes is dropped."""
         lines = self.path.read_text().splitlines(keepends=True)
-        keep = [lines[0]]
+        old = lines[0].rstrip("\n").split(",") if lines else list(self.columns)
+        same = old == self.columns
+        where = {c: k for k, c in enumerate(old)}
+        keep = [",".join(self.columns) + "\n"]
         for line in lines[1:]:
             if not line.endswith("\n"):
                 break
             cells = line.rstrip("\n").split(",")
-            if len(cells) != len(self.columns):
+            if len(cells) != len(old):
                 break
             if float(cells[0]) > t_max * (1 + 1e-12):
                 break
-            keep.append(line)
+            keep.append(line if same else
+                        ",".join(cells[where[c]] if c in where else "" for c in self.columns) + "\n")
         with atomic_path(self.path) as tmp:
             tmp.write_text("".join(keep))
 

@@ -30,6 +30,7 @@ BASE_COLUMNS = [
     "mean_normal_force_fine_fine", "mean_normal_force_grain_wall",
     "max_normal_force_coarse_coarse", "max_normal_force_coarse_fine",
     "max_normal_force_fine_fine", "max_normal_force_grain_wall",
+    "fines_mean_vertical_velocity", "fines_rising_percent", "coarse_mean_vertical_velocity",
 ]
 #: labels of the tracked grains: six coarse, six fine (SPEC section 7)
 TRACKED = [f"C{k}" for k in range(1, 7)] + [f"F{k}" for k in range(1, 7)]
@@ -106,6 +107,12 @@ class SeriesRows:
             "mass_loss_fine_percent": _loss(m[is_fine].sum(), self.initial_mass_fine),
             "n_grains": s.n, "n_eroded": model.eroded.count,
         }
+        # every fine, not six tracked ones: initiation reads as the fines turning from settling
+        # (negative) to rising, and a heave as the coarse grains' mean going up
+        vz_fine, vz_coarse = s.v[is_fine, 2], s.v[~is_fine, 2]
+        row["fines_mean_vertical_velocity"] = float(vz_fine.mean()) if vz_fine.size else None
+        row["fines_rising_percent"] = 100.0 * float(np.mean(vz_fine > 0.0)) if vz_fine.size else None
+        row["coarse_mean_vertical_velocity"] = float(vz_coarse.mean()) if vz_coarse.size else None
         for k, (i, j, kk) in enumerate(self.chosen_cells, start=1):
             row[f"cell_porosity_{k}"] = float(n_cells[i, j, kk])
             row[f"seepage_velocity_{k}"] = float(fields.velocity[i, j, kk, 2]) if fields is not None else 0.0
