@@ -16,6 +16,7 @@ compare two versions back to back (PYTHONPATH=OTHER/src python benchmarks/compil
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -67,8 +68,6 @@ def main(argv: list[str] | None = None) -> int:
         if done.returncode != 0:
             print(done.stderr[-3000:], file=sys.stderr)
             return done.returncode
-        import json
-
         totals = json.loads(out.read_text())
     import erodem
 

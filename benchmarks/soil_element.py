@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import filecmp
+import functools
 import json
 import math
 import os
@@ -424,10 +425,29 @@ FINE_BANDS_M = (0.5e-3, 0.6e-3, 0.7e-3, 0.8e-3, 0.9e-3, 1.0e-3)
 FINES_VELOCITY_RUNS = ("experiment", "experiment-still")
 
 
+def _fine_bands() -> list[str]:
+    """The labels of :data:`FINE_BANDS_M`'s bands in the record's column names ("0.5-0.6mm")."""
+    return [f"{a * 1e3:.1f}-{b * 1e3:.1f}mm" for a, b in zip(FINE_BANDS_M, FINE_BANDS_M[1:])]
+
+
 def _fines_velocity_columns() -> list[str]:
-    bands = [f"{a * 1e3:.1f}-{b * 1e3:.1f}mm" for a, b in zip(FINE_BANDS_M, FINE_BANDS_M[1:])]
+    bands = _fine_bands()
     return (["run", "time_s", "gradient", "fines_mean_vz_mm_s", "fines_up_percent"]
             + [f"vz_mm_s_{b}" for b in bands] + [f"up_percent_{b}" for b in bands])
+
+
+@functools.cache
+def _experiment_partition():
+    """The experiment's specimen and its stress partition (loaded once a report), or None
+    when the specimen is not here."""
+    specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
+    if not specimen.exists():
+        return None
+    from erodem.specimen.io import load_specimen
+    from erodem.specimen.stress import stress_partition
+
+    grains = load_specimen(specimen)
+    return grains, stress_partition(grains)
 
 
 def record_fines_velocity() -> Path | None:
@@ -467,9 +487,9 @@ def record_fines_velocity() -> Path | None:
             row = {"run": name, "time_s": f"{t:.4g}",
                    "gradient": f"{s['gradient'][min(np.searchsorted(s['time'], t * (1 - 1e-9)), len(s['time']) - 1)]:g}",
                    "fines_mean_vz_mm_s": f"{vz.mean() * 1e3:.4g}", "fines_up_percent": f"{100.0 * (vz > 0).mean():.4g}"}
-            for i, (a, b) in enumerate(zip(FINE_BANDS_M, FINE_BANDS_M[1:])):
-                band = (d >= a) & (d < b) if i < len(FINE_BANDS_M) - 2 else (d >= a) & (d <= b)
-                tag = columns[5 + i][len("vz_mm_s_"):]
+            last = len(FINE_BANDS_M) - 2  # the last band holds its upper end
+            for i, (tag, a, b) in enumerate(zip(_fine_bands(), FINE_BANDS_M, FINE_BANDS_M[1:])):
+                band = (d >= a) & ((d < b) if i < last else (d <= b))
                 row[f"vz_mm_s_{tag}"] = f"{vz[band].mean() * 1e3:.4g}" if band.any() else ""
                 row[f"up_percent_{tag}"] = f"{100.0 * (vz[band] > 0).mean():.4g}" if band.any() else ""
             rows[key] = row
@@ -497,19 +517,14 @@ def fines_velocity_section() -> list[str]:
         return []
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    columns = _fines_velocity_columns()
-    bands = [c[len("vz_mm_s_"):] for c in columns if c.startswith("vz_mm_s_")]
+    bands = _fine_bands()
     floats = [""] * len(bands)
-    specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
-    if specimen.exists():
+    if _experiment_partition() is not None:
         import numpy as np
 
         from erodem.coupling.flotation import flotation_gradient
-        from erodem.specimen.io import load_specimen
-        from erodem.specimen.stress import stress_partition
 
-        grains = load_specimen(specimen)
-        stress = stress_partition(grains)
+        grains, stress = _experiment_partition()
         radii = np.asarray(grains.state.radius, float)
         floats = [f" (floats at {flotation_gradient(0.25 * (a + b), radii, stress.porosity, specific_gravity=stress.specific_gravity):.2f})"
                   for a, b in zip(FINE_BANDS_M, FINE_BANDS_M[1:])]
@@ -668,15 +683,10 @@ def experiment_section() -> list[str]:
 
     from erodem.report.critical import conclude
 
-    specimen = RUNS / "specimens" / "experiment" / "specimen.h5"
-    if specimen.exists():
-        from erodem.specimen.io import load_specimen
-        from erodem.specimen.stress import stress_partition
-
+    if _experiment_partition() is not None:
         from erodem.assess.cli import specimen_free_fines
 
-        grains = load_specimen(specimen)
-        stress = stress_partition(grains)
+        grains, stress = _experiment_partition()
         part, free = stress.to_dict(), specimen_free_fines(grains, stress)
         gradients = (f"{part['terzaghi_gradient']:.3g} | {part['skempton_brogan_gradient']:.3g} "
                      f"(alpha {part['alpha']:.3f}) | {free['free_fine_gradient_smallest']:.2f}-"

@@ -73,7 +73,6 @@ class TimeSeriesWriter:
         is empty up to the resume, a column this version no longer writes is dropped."""
         lines = self.path.read_text().splitlines(keepends=True)
         old = lines[0].rstrip("\n").split(",") if lines else list(self.columns)
-        same = old == self.columns
         where = {c: k for k, c in enumerate(old)}
         keep = [",".join(self.columns) + "\n"]
         for line in lines[1:]:
@@ -84,8 +83,7 @@ class TimeSeriesWriter:
                 break
             if float(cells[0]) > t_max * (1 + 1e-12):
                 break
-            keep.append(line if same else
-                        ",".join(cells[where[c]] if c in where else "" for c in self.columns) + "\n")
+            keep.append(",".join(cells[where[c]] if c in where else "" for c in self.columns) + "\n")
         with atomic_path(self.path) as tmp:
             tmp.write_text("".join(keep))
 
