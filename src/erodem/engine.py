@@ -492,8 +492,7 @@ class DEMEngine:
 
     def _advance(self, nsteps: int) -> int:
         s, nb, g = self.state, self.neighbors, self.grains
-        pp, pn, pf, pa = self.walls.plane_arrays()
-        cc, cr, cf, ca = self.walls.cylinder_arrays()
+        pp, pn, pf, pa, cc, cr, cf, ca, pass_radius = self.walls.kernel_arrays()
         self._status[:] = 0
         nthreads = self.chunks
         parallel = nthreads > 1 and self.chooser.parallel()
@@ -524,7 +523,7 @@ class DEMEngine:
             plane_point=pp, plane_normal=pn, plane_friction=pf, plane_active=pa,
             plane_shear=g.plane_shear, plane_fn=g.plane_fn, cyl_center=cc, cyl_radius=cr,
             cyl_friction=cf, cyl_active=ca, cyl_shear=g.cyl_shear, cyl_fn=g.cyl_fn,
-            plane_pass_radius=self.walls.plane_pass_radius())
+            plane_pass_radius=pass_radius)
         fluid = bundles.Fluid(
             f_ext=g.f_ext, u=g.fluid_u, porosity=g.fluid_n, drag=g.drag, drag_beta=g.drag_beta,
             density=self.fluid_density, viscosity=self.fluid_viscosity,

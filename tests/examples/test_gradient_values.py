@@ -50,7 +50,7 @@ def test_summary_and_report_hold_the_written_gradients(ramp_run):
         for field in ("gradient", "last_without", "first_with"):
             value = data[key][field]
             assert value is None or repr(value) in WRITTEN, (key, field, value)
-    assert data["dem_timestep"]["fluid_step_s"] == 2e-05
+    assert data["dem_timestep"]["fluid_step_s"] == 1e-4  # as the scenario writes it
     assert "0.30000000000000004" not in (run_dir / "summary.json").read_text()
     report = (run_dir / "report.md").read_text()
     rows = [line.split("|")[1].strip() for line in report.splitlines()

@@ -209,8 +209,9 @@ def test_blow_up_stops_with_diagnosis_and_keeps_outputs(tmp_path):
 
     sc, text = _scenario()
     text = text.replace('timestep = "auto"', "timestep = 2e-5\nforce_timestep = true").replace(
-        "[loading]", "[coupling]\ninterval = 1\n\n[loading]")
-    assert "force_timestep = true" in text and "interval = 1\n" in text
+        "[loading]", "[coupling]\ninterval = 1\n\n[loading]").replace(
+        "\ntimestep = 1e-4\n", "\ntimestep = 2e-5\n")  # the fluid step: one DEM step
+    assert "force_timestep = true" in text and "interval = 1\n" in text and "timestep = 1e-4" not in text
     sc = parse_scenario_text(text)
     sim = Simulation(sc, tmp_path, scenario_text=text, specimen=_lattice_specimen())
     with pytest.raises(RunError, match="runaway overlap|passed through wall|non-finite"):

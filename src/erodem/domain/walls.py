@@ -51,6 +51,8 @@ class WallSet:
     planes: list[Plane] = field(default_factory=list)
     cylinders: list[Cylinder] = field(default_factory=list)
     cell: PeriodicCell | None = None
+    #: the last :meth:`kernel_arrays` and the walls' values it was packed from
+    _packed: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         names = [w.name for w in self.planes + self.cylinders]
@@ -61,8 +63,10 @@ class WallSet:
             if not nrm > 0:
                 raise ValueError(f"wall {w.name!r}: normal must be non-zero")
             w.normal = tuple(float(c) / nrm for c in w.normal)
+            w.point = tuple(float(c) for c in w.point)
             _check_friction(w)
         for w in self.cylinders:
+            w.center = tuple(float(c) for c in w.center)
             if not w.radius > 0:
                 raise ValueError(f"wall {w.name!r}: radius = {w.radius!r}, must be > 0 m")
             _check_friction(w)
@@ -156,6 +160,19 @@ class WallSet:
         active = np.array([w.active for w in self.planes], dtype=np.uint8)
         return point, normal, friction, active
 
+    def kernel_arrays(self) -> tuple:
+        """:meth:`plane_arrays`, :meth:`cylinder_arrays` and :meth:`plane_pass_radius` in one
+        tuple of nine arrays, packed again only when a wall changed (moved, deactivated):
+        the step asks for them at every call, twice an exchange, and packing them costs
+        ~40 us, a small specimen's whole step (benchmarks/RESULTS.md, "The quick default's
+        numerical parameters"). The kernels only read them; do not write into them."""
+        key = (tuple((_frozen(w.point), _frozen(w.normal), w.friction, w.active, w.passes_below)
+                     for w in self.planes),
+               tuple((_frozen(w.center), w.radius, w.friction, w.active) for w in self.cylinders))
+        if self._packed is None or self._packed[0] != key:
+            self._packed = (key, (*self.plane_arrays(), *self.cylinder_arrays(), self.plane_pass_radius()))
+        return self._packed[1]
+
     def cylinder_arrays(self):
         """(center[Wc,2], radius[Wc], friction[Wc], active[Wc]) for kernels."""
         n = len(self.cylinders)
@@ -166,6 +183,12 @@ class WallSet:
         friction = np.array([w.friction for w in self.cylinders], dtype=np.float64)
         active = np.array([w.active for w in self.cylinders], dtype=np.uint8)
         return center, radius, friction, active
+
+
+def _frozen(v) -> tuple:
+    """A wall's point, normal or centre as a tuple (the class keeps tuples; one given an
+    array, which could change in place, is copied)."""
+    return v if type(v) is tuple else tuple(float(c) for c in v)
 
 
 def _check_friction(w):

@@ -76,6 +76,11 @@ wall_friction = 0.5
 cell_size = 4e-3
 headroom = 0.0
 porosity_method = "exact"
+# 5 x the SPEC's reference fluid step: the fastest fine relaxes to the water's drag in 2.1 ms
+# and the pore water to the grains' in 3.8 ms, so 1e-4 s resolves both ~20-fold; on one
+# specimen it gives the 2e-5 s run's conclusion and bulk series within the replicate scatter,
+# in a quarter less time (benchmarks/RESULTS.md, "The quick default's fluid step")
+timestep = 1e-4
 
 [loading]
 gradient = { kind = "steps", start = 0.1, step = 0.2, period = 0.1 }
