@@ -55,3 +55,20 @@ def test_the_skeleton_goes_at_terzaghis_gradient(quick_run):
     ske = summary["skeleton_deformation"]
     assert (1.0 - HEAVE_TOL) * ske["last_without"] <= i_c <= (1.0 + HEAVE_TOL) * ske["first_with"]
 
+
+
+def test_the_summary_says_where_the_free_fines_float(quick_run):
+    """summary.json ``stress_partition.free_fines``: where the specimen's fines touching nothing
+    float, as ``erodem assess`` gives it (the 0.5 mm fines at i ~ 0.1, below the run's
+    initiation at 0.3: the loose fines rise before the fines as a whole migrate)."""
+    from types import SimpleNamespace
+
+    from erodem.assess import specimen_free_fines
+    from erodem.specimen.io import load_specimen
+
+    _, run_dir, summary = quick_run
+    sp = summary["stress_partition"]
+    stress = SimpleNamespace(fines=sp["fines"], porosity=sp["porosity"], specific_gravity=sp["specific_gravity"])
+    expected = specimen_free_fines(load_specimen(run_dir / "specimen.h5"), stress)
+    assert sp["free_fines"] == expected  # the same inputs, through JSON exactly
+    assert 0.0 < sp["free_fines"]["free_fine_gradient_smallest"] < summary["initiation_gradient"]

@@ -54,3 +54,4 @@ def test_the_summary_gives_the_specimens_stress_partition(tiny, tmp_path):
     assert sp["skempton_brogan_gradient"] == pytest.approx(sp["terzaghi_gradient"], rel=1e-12)
     # the packing report holds the same partition
     assert tiny.report.stress_partition["alpha"] == pytest.approx(sp["alpha"], rel=1e-12)
+    assert sp["free_fines"] is None  # one fraction: no fines to float

@@ -128,7 +128,7 @@ def test_a_specimens_fines_are_the_fractions_its_stress_partition_names():
     fraction, whose grains are all or none of them fines."""
     from types import SimpleNamespace
 
-    from erodem.assess.cli import specimen_free_fines
+    from erodem.assess import specimen_free_fines
     from erodem.coupling.flotation import free_fines
 
     bed = _gap_graded_bed(np.random.default_rng(5))

@@ -21,6 +21,7 @@ from erodem.assess.assessment import (
     SpecimenAssessment,
     assess,
     assess_specimen,
+    specimen_free_fines,
 )
 from erodem.assess.criteria import NOT_COVERED, STABLE, UNSTABLE
 from erodem.assess.grading import (
@@ -48,4 +49,5 @@ __all__ = [
     "assess_specimen",
     "read_scenario_sample",
     "scenario_sample",
+    "specimen_free_fines",
 ]

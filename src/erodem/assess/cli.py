@@ -100,7 +100,7 @@ def _assess_specimen(path, args):
     """The stress partition and grading criteria of the specimen file ``path``."""
     import dataclasses
 
-    from erodem.assess import GradingError, assess_specimen
+    from erodem.assess import GradingError, assess_specimen, specimen_free_fines
     from erodem.specimen.io import load_specimen
     from erodem.specimen.stress import stress_partition
 
@@ -112,18 +112,3 @@ def _assess_specimen(path, args):
     stress = dataclasses.replace(stress_partition(specimen), source=str(path))
     return assess_specimen(stress, specimen.spec.grading.fractions, source=str(path),
                            free_fines=specimen_free_fines(specimen, stress))
-
-
-def specimen_free_fines(specimen, stress) -> dict | None:
-    """:func:`erodem.coupling.flotation.free_fines` of the specimen's fines (the fractions
-    ``stress.fines`` names), at its measured porosity and G_s; None without fines."""
-    import numpy as np
-
-    from erodem.coupling.flotation import free_fines
-
-    names = list(specimen.spec.grading.names)
-    fine = np.isin(np.asarray(specimen.state.fraction), [k for k, n in enumerate(names) if n in stress.fines])
-    if not fine.any() or fine.all():
-        return None
-    return free_fines(np.asarray(specimen.state.radius, float), fine, stress.porosity,
-                      specific_gravity=stress.specific_gravity)

@@ -134,20 +134,35 @@ def specimen_rest_record(specimen) -> dict:
     return record
 
 
-def specimen_stress_record(specimen) -> dict:
+def specimen_stress_record(specimen, *, drag: str = "di_felice", pressure_gradient_force: bool = True) -> dict:
     """The specimen's effective stress by fraction, alpha and the critical gradients
     (summary.json ``stress_partition``; :func:`erodem.specimen.stress.stress_partition`):
-    the packing report's, or evaluated on the specimen if its report has none."""
+    the packing report's, or evaluated on the specimen if its report has none; with
+    ``free_fines``, where its fines touching nothing float under the run's coupling (``drag``,
+    ``pressure_gradient_force``; :func:`erodem.assess.specimen_free_fines`, as ``erodem assess``
+    gives it)."""
     report = getattr(specimen, "report", None)
     record = getattr(report, "stress_partition", None)
-    if record:
+    if not record:
+        from erodem.specimen.stress import stress_partition
+
+        try:
+            record = stress_partition(specimen).to_dict()
+        except (ValueError, ZeroDivisionError, AttributeError, TypeError) as err:
+            return {"note": f"not evaluated: {err}"}
+    if "free_fines" in record:
         return record
-    from erodem.specimen.stress import stress_partition
+    from types import SimpleNamespace
+
+    from erodem.assess import specimen_free_fines
 
     try:
-        return stress_partition(specimen).to_dict()
-    except (ValueError, ZeroDivisionError, AttributeError, TypeError) as err:
-        return {"note": f"not evaluated: {err}"}
+        stress = SimpleNamespace(fines=record["fines"], porosity=record["porosity"],
+                                 specific_gravity=record["specific_gravity"])
+        free = specimen_free_fines(specimen, stress, drag=drag, pressure_gradient_force=pressure_gradient_force)
+    except (KeyError, ValueError, ZeroDivisionError, AttributeError, TypeError, RuntimeError) as err:
+        free = {"note": f"not evaluated: {err}"}
+    return {**record, "free_fines": free}
 
 
 def warn_if_not_at_rest(specimen, rest: float = 0.0) -> None:

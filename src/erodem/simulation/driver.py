@@ -173,7 +173,9 @@ class Simulation:
             specimen = ordered
         loading = self.scenario.loading
         warn_if_not_at_rest(specimen, loading.rest if loading is not None else 0.0)
-        self.stress_record = specimen_stress_record(specimen)  # before the run moves the grains
+        coupling = self.scenario.coupling
+        self.stress_record = specimen_stress_record(  # before the run moves the grains
+            specimen, drag=coupling.drag, pressure_gradient_force=coupling.pressure_gradient_force)
         self.model, self.geometry = build_model(self.scenario, specimen)
         self.specimen = specimen
         return self.model
