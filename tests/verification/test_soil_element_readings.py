@@ -179,3 +179,36 @@ def test_the_experiment_at_ten_times_its_ramp_lifts_off_whole_at_its_first_step_
     bottom, top = s["porosity_region_3"][at_2], s["porosity_region_1"][at_2]
     assert bottom[-1] - bottom[0] > 0.2 and top[-1] < top[0]
     assert np.all(s["mass_loss_fine_percent"] == 0.0)
+
+
+FINE_BANDS = ("0.5-0.6mm", "0.6-0.7mm", "0.7-0.8mm", "0.8-0.9mm", "0.9-1.0mm")
+
+
+def _band_velocities():
+    """(run, t [s]) -> (gradient, the bands' mean vertical velocities [mm/s], smallest first),
+    from the experiment's snapshots (benchmarks/soil_element.py, ``record_fines_velocity``)."""
+    import csv
+
+    with open(DATA / "soil-element" / "experiment-fines-velocity.csv", newline="") as fh:
+        return {(r["run"], float(r["time_s"])): (float(r["gradient"]), [float(r[f"vz_mm_s_{b}"]) for b in FINE_BANDS])
+                for r in csv.DictReader(fh)}
+
+
+def test_the_experiments_fines_turn_in_order_of_size_as_the_free_fines_balance_says():
+    """(b), (d): per unit volume the drag on a fine goes as 1/d², so a gradient lifts the small
+    fines first. Without it (the still run) the smallest settle fastest; at i = 0.2 they still
+    do; by the end of i = 0.4 they settle slower than the largest, and through i = 0.5 the five
+    bands stand in order of size, the smallest slowest. No band rises on average yet: the
+    smallest floats at 0.48 on its own, and the packing's settling is still under it."""
+    v = _band_velocities()
+    still = v[("experiment-still", 0.4)][1]
+    assert all(a < b for a, b in zip(still, still[1:]))  # i = 0: the smallest sink fastest
+    grad, end_02 = v[("experiment", 0.5)]
+    assert grad == 0.2 and end_02[0] < end_02[-1]
+    grad, end_04 = v[("experiment", 0.7)]
+    assert grad == 0.4 and end_04[0] > end_04[-1]
+    for t in (0.75, 0.8):
+        grad, bands = v[("experiment", t)]
+        assert grad == 0.5
+        assert all(a > b for a, b in zip(bands, bands[1:])), (t, bands)
+        assert max(bands) < 0.0
