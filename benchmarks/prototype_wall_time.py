@@ -27,8 +27,6 @@ usage: python benchmarks/prototype_wall_time.py [SCENARIO] [--threads 2] [--wind
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import os
 import sys
 import tempfile
@@ -48,15 +46,18 @@ WARMUP_EXCHANGES = 5
 
 
 def _specimen(sc, scenario_path: Path, given: str | None):
-    """The packed specimen: ``given``, or the cache keyed by the scenario's [sample] and [dem]."""
+    """The packed specimen: ``given``, or the cache keyed by the packer's inputs
+    (:func:`erodem.sweep.packing.specimen_hash`, as a sweep's specimen cache is: a [dem] key
+    that does not reach the packing, such as ``grain_order``, keeps the cached specimen; until
+    2026-12-25 the key was the whole [sample] and [dem] tables, and each new [dem] option
+    orphaned it)."""
     from erodem.simulation.build import obtain_specimen
     from erodem.specimen.io import load_specimen
+    from erodem.sweep.packing import specimen_hash
 
     if given:
         return load_specimen(given), Path(given)
-    key = hashlib.sha256(json.dumps({"sample": sc.sample.model_dump(mode="json"),
-                                     "dem": sc.dem.model_dump(mode="json")}, sort_keys=True).encode())
-    folder = CACHE / f"{scenario_path.stem}-{key.hexdigest()[:12]}"
+    folder = CACHE / f"{scenario_path.stem}-{specimen_hash(sc, scenario_path.parent)}"
     folder.mkdir(parents=True, exist_ok=True)
     cached = folder / "specimen.h5"
     if not cached.exists():
