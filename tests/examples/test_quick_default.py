@@ -72,3 +72,15 @@ def test_the_summary_says_where_the_free_fines_float(quick_run):
     expected = specimen_free_fines(load_specimen(run_dir / "specimen.h5"), stress)
     assert sp["free_fines"] == expected  # the same inputs, through JSON exactly
     assert 0.0 < sp["free_fines"]["free_fine_gradient_smallest"] < summary["initiation_gradient"]
+
+
+def test_the_report_gives_the_packed_specimens_own_gradients(quick_run):
+    """report.md: the specimen as packed (its measured n and Terzaghi's gradient, which the
+    grading assessment's target porosity does not give, and where its free fines float)."""
+    _, run_dir, summary = quick_run
+    sp = summary["stress_partition"]
+    report = (run_dir / "report.md").read_text()
+    section = report.split("## The specimen as packed")[1].split("## ")[0]
+    assert f"n = {sp['porosity']:.4f}" in section
+    assert f"= {sp['terzaghi_gradient']:#.3g} (" in section
+    assert f"floats at i = {sp['free_fines']['free_fine_gradient_smallest']:#.3g} (0.5 mm;" in section

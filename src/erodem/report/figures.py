@@ -152,6 +152,7 @@ def _markdown(run_dir: Path, series, figures, pictures=(), baseline=None) -> str
               "with); seen at the first step it is at or below that gradient, not resolved; never seen, it is "
               "not reached. Thresholds:", "",
               "```json", json.dumps(thresholds_dict(th), indent=2), "```", ""]
+    lines += _specimen_lines(summary.get("stress_partition"))
     lines += _assessment(run_dir)
     if pictures:
         lines += ["## Pictures of the grains", ""]
@@ -159,6 +160,37 @@ def _markdown(run_dir: Path, series, figures, pictures=(), baseline=None) -> str
             lines += [f"{PICTURE_TITLES.get(p.stem, p.stem)}:", "", f"![{p.stem}](figures/{p.name})", ""]
     lines += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures] + [""]
     return "\n".join(lines)
+
+
+def _specimen_lines(record: dict | None) -> list[str]:
+    """The packed specimen's own gradients (summary.json ``stress_partition``): its measured
+    porosity and Terzaghi's gradient, α and Skempton–Brogan's, and where its fines touching
+    nothing float (docs/assessment.md); nothing when the summary has none."""
+    if not record or "porosity" not in record:
+        return []
+
+    def num(x, fmt="#.3g"):
+        return "n/a" if x is None else format(x, fmt)
+
+    lines = ["## The specimen as packed", "",
+             f"- porosity n = {num(record['porosity'], '.4f')}, Terzaghi's gradient (G_s − 1)(1 − n) = "
+             f"{num(record.get('terzaghi_gradient'))} (the grading assessment below reads the scenario's "
+             f"target porosity)",
+             f"- α, the fines' share of the effective stress = {num(record.get('alpha'))}; Skempton–Brogan "
+             f"α (G_s − 1)(1 − n) = {num(record.get('skempton_brogan_gradient'))}"]
+    free = record.get("free_fines")
+    if free and "free_fine_gradient_smallest" in free:
+        lo, hi = free["free_fine_gradient_smallest"], free["free_fine_gradient_largest"]
+        span = num(lo) if abs(hi - lo) <= 1e-3 * abs(lo) else f"{num(lo)}–{num(hi)}"
+        d_lo, d_hi = free["free_fine_diameter_smallest_m"] * 1e3, free["free_fine_diameter_largest_m"] * 1e3
+        sizes = f"{d_lo:.3g} mm" if abs(d_hi - d_lo) <= 1e-3 * d_lo else f"{d_lo:.3g}–{d_hi:.3g} mm"
+        from erodem.coupling.flotation import DRAG_SHARE_GRADIENT
+
+        lines.append(f"- a fine touching nothing floats at i = {span} ({sizes}; the fines take "
+                     f"{100 * free['fines_drag_share']:.0f} % of the bed's drag at i = {DRAG_SHARE_GRADIENT:g})")
+    elif free and "note" in free:
+        lines.append(f"- where its free fines float: {free['note']}")
+    return lines + [""]
 
 
 def _assessment(run_dir: Path) -> list[str]:
