@@ -539,7 +539,38 @@ def fines_velocity_section() -> list[str]:
         cells = [f"{r[f'vz_mm_s_{b}']} ({r[f'up_percent_{b}']})" for b in bands]
         out.append(f"| {r['run']} | {r['time_s']} | {r['gradient']} | {r['fines_mean_vz_mm_s']} "
                    f"({r['fines_up_percent']}) | " + " | ".join(cells) + " |")
-    return out + [""]
+    out.append("")
+    turned = gradients_own_fines_velocity(rows)
+    if turned:
+        out += ["The gradient's own share of it (superposition, as for the outlet velocity): at each time "
+                "both runs have a snapshot, the experiment's mean vertical velocity less the still run's "
+                "[mm/s], all fines and by band; a band the gradient lifts reads positive:", "",
+                "| t [s] | i | all fines | " + " | ".join(f"{b[:-2]} mm" for b in bands) + " |",
+                "|" + "---|" * (3 + len(bands))]
+        for r in turned:
+            out.append(f"| {r['time_s']:g} | {r['gradient']:g} | {r['all']:+.3f} | "
+                       + " | ".join(f"{v:+.3f}" for v in r["bands"]) + " |")
+        out.append("")
+    return out
+
+
+def gradients_own_fines_velocity(rows: list[dict]) -> list[dict]:
+    """At each time both the experiment and its still run have a row of the fines-velocity
+    record, the experiment's mean vertical velocities less the still run's [mm/s]: all fines
+    (``all``) and per band of :data:`FINE_BANDS_M` (``bands``, smallest first), with the
+    experiment's ``gradient``. The still run holds i = 0 from the same state, so the difference
+    is what the gradient adds to the packing's settling (the superposition the outlet velocity
+    is read by)."""
+    bands = _fine_bands()
+    by_run = {name: {float(r["time_s"]): r for r in rows if r["run"] == name} for name in FINES_VELOCITY_RUNS}
+    experiment, still = (by_run[name] for name in FINES_VELOCITY_RUNS)
+    out = []
+    for t in sorted(set(experiment) & set(still)):
+        e, s = experiment[t], still[t]
+        out.append({"time_s": t, "gradient": float(e["gradient"]),
+                    "all": float(e["fines_mean_vz_mm_s"]) - float(s["fines_mean_vz_mm_s"]),
+                    "bands": [float(e[f"vz_mm_s_{b}"]) - float(s[f"vz_mm_s_{b}"]) for b in bands]})
+    return out
 
 
 def write_report(reading: str = "") -> Path:

@@ -179,3 +179,21 @@ def test_a_runs_pace_is_read_from_its_latest_processs_checkpoints(tmp_path):
     log.write_text("2026-12-24 11:10:00,000 INFO checkpoint at t = 0.21 s\n")
     assert soil_element.pace(log) is None
     assert soil_element.pace(tmp_path / "none.log") is None
+
+
+def test_the_gradients_own_fines_velocity_is_the_experiment_less_its_still_run_at_equal_times():
+    """The study's superposition of the fines' velocities: only times both runs have, the
+    experiment's less the still run's, band by band."""
+    bands = soil_element._fine_bands()
+
+    def row(run, t, i, all_, first):
+        r = {"run": run, "time_s": f"{t:.4g}", "gradient": str(i), "fines_mean_vz_mm_s": str(all_)}
+        r.update({f"vz_mm_s_{b}": str(first + k) for k, b in enumerate(bands)})
+        return r
+
+    rows = [row("experiment", 0.45, 0.2, -0.95, -1.0), row("experiment", 0.5, 0.2, -0.9, -0.9),
+            row("experiment-still", 0.4, 0.0, -1.3, -1.4), row("experiment-still", 0.45, 0.0, -1.2, -1.5)]
+    (only,) = soil_element.gradients_own_fines_velocity(rows)
+    assert only["time_s"] == 0.45 and only["gradient"] == 0.2
+    assert only["all"] == pytest.approx(0.25, abs=1e-12)
+    assert only["bands"] == pytest.approx([0.5] * len(bands), abs=1e-12)
