@@ -164,8 +164,8 @@ class WallSet:
         """:meth:`plane_arrays`, :meth:`cylinder_arrays` and :meth:`plane_pass_radius` in one
         tuple of nine arrays, packed again only when a wall changed (moved, deactivated):
         the step asks for them at every call, twice an exchange, and packing them costs
-        ~40 us, a small specimen's whole step (benchmarks/RESULTS.md, "The quick default's
-        numerical parameters"). The kernels only read them; do not write into them."""
+        ~40 us, a third of a small specimen's step (benchmarks/RESULTS.md, "The quick default's
+        fluid step"). The kernels only read them; do not write into them."""
         key = (tuple((_frozen(w.point), _frozen(w.normal), w.friction, w.active, w.passes_below)
                      for w in self.planes),
                tuple((_frozen(w.center), w.radius, w.friction, w.active) for w in self.cylinders))

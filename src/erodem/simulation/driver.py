@@ -79,7 +79,7 @@ porosity_method = "exact"
 # 5 x the SPEC's reference fluid step: the fastest fine relaxes to the water's drag in 2.1 ms
 # and the pore water to the grains' in 3.8 ms, so 1e-4 s resolves both ~20-fold; on one
 # specimen it gives the 2e-5 s run's conclusion and bulk series within the replicate scatter,
-# in a quarter less time (benchmarks/RESULTS.md, "The quick default's fluid step")
+# in a third less time (benchmarks/RESULTS.md, "The quick default's fluid step")
 timestep = 1e-4
 
 [loading]
