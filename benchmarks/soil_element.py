@@ -715,7 +715,7 @@ def experiment_section() -> list[str]:
     from erodem.report.critical import conclude
 
     if _experiment_partition() is not None:
-        from erodem.assess import specimen_free_fines
+        from erodem.coupling.flotation import specimen_free_fines
 
         grains, stress = _experiment_partition()
         part, free = stress.to_dict(), specimen_free_fines(grains, stress)

@@ -63,7 +63,7 @@ def test_the_summary_says_where_the_free_fines_float(quick_run):
     initiation at 0.3: the loose fines rise before the fines as a whole migrate)."""
     from types import SimpleNamespace
 
-    from erodem.assess import specimen_free_fines
+    from erodem.coupling.flotation import specimen_free_fines
     from erodem.specimen.io import load_specimen
 
     _, run_dir, summary = quick_run
@@ -77,9 +77,11 @@ def test_the_summary_says_where_the_free_fines_float(quick_run):
 def test_the_report_gives_the_packed_specimens_own_gradients(quick_run):
     """report.md: the specimen as packed (its measured n and Terzaghi's gradient, which the
     grading assessment's target porosity does not give, and where its free fines float)."""
+    from erodem.report.figures import write_report
+
     _, run_dir, summary = quick_run
     sp = summary["stress_partition"]
-    report = (run_dir / "report.md").read_text()
+    report = write_report(run_dir).read_text()  # what erodem run writes at its end
     section = report.split("## The specimen as packed")[1].split("## ")[0]
     assert f"n = {sp['porosity']:.4f}" in section
     assert f"= {sp['terzaghi_gradient']:#.3g} (" in section

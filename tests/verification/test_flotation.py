@@ -128,8 +128,7 @@ def test_a_specimens_fines_are_the_fractions_its_stress_partition_names():
     fraction, whose grains are all or none of them fines."""
     from types import SimpleNamespace
 
-    from erodem.assess import specimen_free_fines
-    from erodem.coupling.flotation import free_fines
+    from erodem.coupling.flotation import free_fines, specimen_free_fines
 
     bed = _gap_graded_bed(np.random.default_rng(5))
     fraction = (bed < 1e-3).astype(int)  # 0 coarse, 1 fine

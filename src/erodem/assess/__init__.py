@@ -21,7 +21,6 @@ from erodem.assess.assessment import (
     SpecimenAssessment,
     assess,
     assess_specimen,
-    specimen_free_fines,
 )
 from erodem.assess.criteria import NOT_COVERED, STABLE, UNSTABLE
 from erodem.assess.grading import (
@@ -49,5 +48,4 @@ __all__ = [
     "assess_specimen",
     "read_scenario_sample",
     "scenario_sample",
-    "specimen_free_fines",
 ]

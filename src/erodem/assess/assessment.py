@@ -399,22 +399,6 @@ def assess_specimen(stress, fractions, source: str = "", free_fines: dict | None
     return SpecimenAssessment(stress=stress, grading=grading, source=source, free_fines=free_fines)
 
 
-def specimen_free_fines(specimen, stress, **coupling) -> dict | None:
-    """:func:`erodem.coupling.flotation.free_fines` of the specimen's fines (the fractions
-    ``stress.fines`` names), at its measured porosity and G_s, under ``coupling`` (``drag``,
-    ``pressure_gradient_force``: the run's defaults unless given); None without fines."""
-    import numpy as np
-
-    from erodem.coupling.flotation import free_fines
-
-    names = list(specimen.spec.grading.names)
-    fine = np.isin(np.asarray(specimen.state.fraction), [k for k, n in enumerate(names) if n in stress.fines])
-    if not fine.any() or fine.all():
-        return None
-    return free_fines(np.asarray(specimen.state.radius, float), fine, stress.porosity,
-                      specific_gravity=stress.specific_gravity, **coupling)
-
-
 def _try(compute):
     """``compute()``, or ``None`` where the curve does not reach the needed percent."""
     try:

@@ -100,7 +100,8 @@ def _assess_specimen(path, args):
     """The stress partition and grading criteria of the specimen file ``path``."""
     import dataclasses
 
-    from erodem.assess import GradingError, assess_specimen, specimen_free_fines
+    from erodem.assess import GradingError, assess_specimen
+    from erodem.coupling.flotation import specimen_free_fines
     from erodem.specimen.io import load_specimen
     from erodem.specimen.stress import stress_partition
 

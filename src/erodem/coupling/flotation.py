@@ -198,3 +198,15 @@ def free_fines(radii, fine, porosity: float, *, specific_gravity: float = QUARTZ
             "free_fine_diameter_smallest_m": 2.0 * smallest,
             "free_fine_diameter_largest_m": 2.0 * largest,
             "drag": drag, "pressure_gradient_force": pressure_gradient_force}
+
+
+def specimen_free_fines(specimen, stress, **coupling) -> dict | None:
+    """:func:`free_fines` of the specimen's fines (the fractions
+    ``stress.fines`` names), at its measured porosity and G_s, under ``coupling`` (``drag``,
+    ``pressure_gradient_force``: the run's defaults unless given); None without fines."""
+    names = list(specimen.spec.grading.names)
+    fine = np.isin(np.asarray(specimen.state.fraction), [k for k, n in enumerate(names) if n in stress.fines])
+    if not fine.any() or fine.all():
+        return None
+    return free_fines(np.asarray(specimen.state.radius, float), fine, stress.porosity,
+                      specific_gravity=stress.specific_gravity, **coupling)

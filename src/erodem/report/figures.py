@@ -184,10 +184,8 @@ def _specimen_lines(record: dict | None) -> list[str]:
         span = num(lo) if abs(hi - lo) <= 1e-3 * abs(lo) else f"{num(lo)}–{num(hi)}"
         d_lo, d_hi = free["free_fine_diameter_smallest_m"] * 1e3, free["free_fine_diameter_largest_m"] * 1e3
         sizes = f"{d_lo:.3g} mm" if abs(d_hi - d_lo) <= 1e-3 * d_lo else f"{d_lo:.3g}–{d_hi:.3g} mm"
-        from erodem.coupling.flotation import DRAG_SHARE_GRADIENT
-
         lines.append(f"- a fine touching nothing floats at i = {span} ({sizes}; the fines take "
-                     f"{100 * free['fines_drag_share']:.0f} % of the bed's drag at i = {DRAG_SHARE_GRADIENT:g})")
+                     f"{100 * free['fines_drag_share']:.0f} % of the bed's drag)")
     elif free and "note" in free:
         lines.append(f"- where its free fines float: {free['note']}")
     return lines + [""]

@@ -139,7 +139,7 @@ def specimen_stress_record(specimen, *, drag: str = "di_felice", pressure_gradie
     (summary.json ``stress_partition``; :func:`erodem.specimen.stress.stress_partition`):
     the packing report's, or evaluated on the specimen if its report has none; with
     ``free_fines``, where its fines touching nothing float under the run's coupling (``drag``,
-    ``pressure_gradient_force``; :func:`erodem.assess.specimen_free_fines`, as ``erodem assess``
+    ``pressure_gradient_force``; :func:`erodem.coupling.flotation.specimen_free_fines`, as ``erodem assess``
     gives it)."""
     report = getattr(specimen, "report", None)
     record = getattr(report, "stress_partition", None)
@@ -154,7 +154,7 @@ def specimen_stress_record(specimen, *, drag: str = "di_felice", pressure_gradie
         return record
     from types import SimpleNamespace
 
-    from erodem.assess import specimen_free_fines
+    from erodem.coupling.flotation import specimen_free_fines
 
     try:
         stress = SimpleNamespace(fines=record["fines"], porosity=record["porosity"],
