@@ -43,11 +43,11 @@ SERIES = ("porosity_mean", "porosity_region_1", "porosity_region_2", "porosity_r
 
 
 def _set(doc: dict, key: str, value) -> None:
-    *path, last = key.split(".")
-    node = doc
-    for part in path:
-        node = node.setdefault(part, {})
-    node[last] = value
+    """Set the dotted scenario key ``key`` in ``doc``, as a sweep's override does (a key the
+    scenario schema does not have is refused, naming it)."""
+    from erodem.sweep.keys import apply, parse_key
+
+    apply(doc, parse_key(key), value)
 
 
 def _parse_assignment(text: str) -> tuple[str, object]:

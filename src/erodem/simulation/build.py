@@ -150,8 +150,6 @@ def specimen_stress_record(specimen, *, drag: str = "di_felice", pressure_gradie
             record = stress_partition(specimen).to_dict()
         except (ValueError, ZeroDivisionError, AttributeError, TypeError) as err:
             return {"note": f"not evaluated: {err}"}
-    if "free_fines" in record:
-        return record
     from types import SimpleNamespace
 
     from erodem.coupling.flotation import specimen_free_fines
