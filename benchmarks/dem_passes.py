@@ -57,7 +57,8 @@ def main(argv=None) -> int:
                                 nb.normal_force, nb.x_build, nb.chunk_rows(1),
                                 np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)))
     walls = bundles.Walls(pp, pn, pf, pa, g.plane_shear, g.plane_fn, cc, cr, cf, ca,
-                          g.cyl_shear, g.cyl_fn, eng.walls.plane_pass_radius())
+                          g.cyl_shear, g.cyl_fn, eng.walls.plane_pass_radius(),
+                          eng._walls_near(eng.walls.kernel_arrays()))
     fluid = bundles.Fluid(g.f_ext, g.fluid_u, g.fluid_n, g.drag, g.drag_beta, 1000.0, 1.0e-3)
     status = np.zeros(4, dtype=np.int64)
     params = eng._params

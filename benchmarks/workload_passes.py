@@ -10,7 +10,7 @@ Builds the coupled model of a scenario on a specimen file (the quick default by 
   wrappers round the engine's methods;
 * at the final state, the step's two passes apart, on one thread (the serial twins,
   alternated, ``--reps`` rounds; thread CPU time, min and median): the pair pass
-  (``pair_forces``), the grain pass with the run's drag law, the same grain pass with the
+  (``pair_forces``), the grain pass with the run's drag law (its coefficient held over the exchange when the run holds it), the same grain pass with the
   null drag law (the drag's share), and, where the engine has them, the fast-math twins
   (``DEMEngine.fast_math``); and a rebuild (list, stiffnesses, time-step bound), an
   exchange, and the kernel call's fixed cost (``engine._advance(0)``: bundles and dispatch).
@@ -127,9 +127,10 @@ def main(argv=None) -> int:
                                 nb.normal_force.copy(), nb.x_build, nb.chunk_rows(1),
                                 np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)))
     walls = bundles.Walls(pp, pn, pf, pa, g.plane_shear.copy(), g.plane_fn.copy(), cc, cr, cf, ca,
-                          g.cyl_shear.copy(), g.cyl_fn.copy(), eng.walls.plane_pass_radius())
+                          g.cyl_shear.copy(), g.cyl_fn.copy(), eng.walls.plane_pass_radius(),
+                          eng._walls_near(eng.walls.kernel_arrays()))
     fluid = bundles.Fluid(g.f_ext, g.fluid_u, g.fluid_n, g.drag.copy(), g.drag_beta.copy(),
-                          model.density, model.viscosity)
+                          model.density, model.viscosity, int(eng.hold_drag))
     status = np.zeros(4, dtype=np.int64)
     par = eng._params
 

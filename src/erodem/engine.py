@@ -41,7 +41,7 @@ from erodem.clock import Clock
 from erodem.contact.linear import LinearContactModel
 from erodem.coupling.drag import drag_law
 from erodem.domain.periodic import wrap_positions_and_reference
-from erodem.domain.walls import WallSet
+from erodem.domain.walls import WallSet, grains_near_walls
 from erodem.integrate import bundles, leapfrog
 from erodem.neighbors.multilevel import VerletList
 from erodem.state import GrainArrays, ParticleState, grain_field
@@ -54,6 +54,10 @@ from erodem.units import (
     WATER_VISCOSITY_PA_S,
 )
 
+#: how far from a wall [skin] a grain is evaluated against it (``_walls_near``): a grain
+#: moves less than one skin between the flags and any step they serve; the extra 1 % is
+#: room for the round-off of the overlaps compared, not physics
+WALL_REACH_OVER_SKIN = 1.01
 #: default Verlet skin as a fraction of the smallest grain diameter (erodem.units)
 DEFAULT_SKIN_FRACTION = VERLET_SKIN_FRACTION
 #: an overlap beyond this fraction of the smaller radius is a blow-up: the
@@ -349,6 +353,9 @@ class DEMEngine:
         self._buf_t = np.zeros((0, 0, 3))
         self._chunk_rows = np.zeros(1, dtype=np.int64)
         self._chunks_of = None
+        # the grains that can touch a wall before the next list build (_walls_near)
+        self._near = np.zeros(0, dtype=np.uint8)
+        self._near_of = None
         self._check_cell(state.radius)
         self.neighbors = self._build_list(None)
         self.n_rebuilds += 1
@@ -375,6 +382,7 @@ class DEMEngine:
         self._mass = None
         self._stiffness_of = None
         self._chunks_of = None
+        self._near_of = None
         #: (list, critical step of its possible contacts [s]): the automatic step's bound,
         #: assessed once per list (at the start and at each rebuild)
         self._possible_critical = None
@@ -492,7 +500,9 @@ class DEMEngine:
 
     def _advance(self, nsteps: int) -> int:
         s, nb, g = self.state, self.neighbors, self.grains
-        pp, pn, pf, pa, cc, cr, cf, ca, pass_radius = self.walls.kernel_arrays()
+        packed = self.walls.kernel_arrays()
+        pp, pn, pf, pa, cc, cr, cf, ca, pass_radius = packed
+        near = self._walls_near(packed)
         self._status[:] = 0
         nthreads = self.chunks
         parallel = nthreads > 1 and self.chooser.parallel()
@@ -523,7 +533,7 @@ class DEMEngine:
             plane_point=pp, plane_normal=pn, plane_friction=pf, plane_active=pa,
             plane_shear=g.plane_shear, plane_fn=g.plane_fn, cyl_center=cc, cyl_radius=cr,
             cyl_friction=cf, cyl_active=ca, cyl_shear=g.cyl_shear, cyl_fn=g.cyl_fn,
-            plane_pass_radius=pass_radius)
+            plane_pass_radius=pass_radius, near=near)
         fluid = bundles.Fluid(
             f_ext=g.f_ext, u=g.fluid_u, porosity=g.fluid_n, drag=g.drag, drag_beta=g.drag_beta,
             density=self.fluid_density, viscosity=self.fluid_viscosity,
@@ -537,6 +547,26 @@ class DEMEngine:
             self.chooser.record(parallel, done, time.perf_counter() - t0)
         self._beta_fresh = self.hold_drag
         return done
+
+    def _walls_near(self, packed: tuple) -> np.ndarray:
+        """uint8[n]: 1 for the grains that can touch a wall before the next list build
+        (:func:`erodem.domain.walls.grains_near_walls`, within the skin of one). Made again
+        when the list, the walls (``packed``: :meth:`WallSet.kernel_arrays`, a new tuple
+        whenever a wall changed), the grains or the skin change; between builds a grain moves
+        less than half the skin from its build position, so the flags stay exact and the
+        step's wall forces are bit for bit those of evaluating every grain."""
+        s, nb = self.state, self.neighbors
+        key = self._near_of
+        if not (key is not None and key[0] is nb and key[1] is packed and key[2] is s.x
+                and key[3] == (s.n, self.skin)):
+            if self._near.shape[0] != s.n:
+                self._near = np.zeros(s.n, dtype=np.uint8)
+            pp, pn, _, pa, cc, cr, _, ca, pass_radius = packed
+            g = self.grains
+            grains_near_walls(s.x, s.radius, WALL_REACH_OVER_SKIN * self.skin, pp, pn, pa, pass_radius, g.plane_shear,
+                              g.plane_fn, cc, cr, ca, g.cyl_shear, g.cyl_fn, self._near)
+            self._near_of = (nb, packed, s.x, (s.n, self.skin))
+        return self._near
 
     def _raise_blowup(self) -> None:
         st = self._status

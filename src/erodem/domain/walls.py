@@ -218,3 +218,64 @@ def cylinder_contact_geometry(x, y, r, cx, cy, radius):
     if rho > 0.0:
         return r - (radius - rho), dx / rho, dy / rho, 0.0
     return r - radius, 1.0, 0.0, 0.0
+
+
+# ------------------------------------------------------------------ which grains can touch
+@njit(cache=True)
+def grains_near_walls(x, radius, reach, plane_point, plane_normal, plane_active, plane_pass,
+                      plane_shear, plane_fn, cyl_center, cyl_radius, cyl_active, cyl_shear,
+                      cyl_fn, near):
+    """Flag the grains that can touch a wall before the next list build: ``near[i] = 1``
+    where grain i comes within ``reach`` [m] of an active wall it does not pass (its
+    overlap > -reach), else 0.
+
+    The step evaluates the walls only for flagged grains (``Walls.near``). That is exact
+    when ``reach`` bounds how far a grain moves until the flags are made again: the engine
+    makes them at each list build and whenever a wall changes, and a grain moves less than
+    half the skin from its build position, so less than the skin from its position here
+    (the overlaps are 1-Lipschitz in the centre). An unflagged grain's state on those walls
+    is cleared here, as the step would clear it (an open contact).
+
+    ``x`` [m] float64[n, 3], ``radius`` [m] float64[n], the walls as in
+    :class:`erodem.integrate.bundles.Walls`; ``near`` uint8[n] (written). Returns the count
+    flagged.
+    """
+    n = x.shape[0]
+    count = 0
+    for i in range(n):
+        ri = radius[i]
+        close = False
+        for w in range(plane_point.shape[0]):
+            if plane_active[w] == 0 or ri < plane_pass[w]:
+                continue
+            overlap, _, _, _ = plane_contact_geometry(
+                x[i, 0], x[i, 1], x[i, 2], ri, plane_point[w, 0], plane_point[w, 1],
+                plane_point[w, 2], plane_normal[w, 0], plane_normal[w, 1], plane_normal[w, 2])
+            if overlap > -reach:
+                close = True
+        for w in range(cyl_center.shape[0]):
+            if cyl_active[w] == 0:
+                continue
+            overlap, _, _, _ = cylinder_contact_geometry(
+                x[i, 0], x[i, 1], ri, cyl_center[w, 0], cyl_center[w, 1], cyl_radius[w])
+            if overlap > -reach:
+                close = True
+        near[i] = 1 if close else 0
+        if close:
+            count += 1
+            continue
+        for w in range(plane_point.shape[0]):
+            if plane_active[w] == 0 or ri < plane_pass[w]:
+                continue
+            plane_shear[w, i, 0] = 0.0
+            plane_shear[w, i, 1] = 0.0
+            plane_shear[w, i, 2] = 0.0
+            plane_fn[w, i] = 0.0
+        for w in range(cyl_center.shape[0]):
+            if cyl_active[w] == 0:
+                continue
+            cyl_shear[w, i, 0] = 0.0
+            cyl_shear[w, i, 1] = 0.0
+            cyl_shear[w, i, 2] = 0.0
+            cyl_fn[w, i] = 0.0
+    return count

@@ -100,6 +100,9 @@ class Walls(NamedTuple):
     cyl_fn: np.ndarray
     #: per plane, the radius [m] below which grains pass through it (a screen; 0: none), float64[Wp]
     plane_pass_radius: np.ndarray
+    #: 1 where grain i can touch a wall before the next list build, uint8[n]
+    #: (:func:`erodem.domain.walls.grains_near_walls`); the step skips the walls for the others
+    near: np.ndarray
 
 
 class Fluid(NamedTuple):

@@ -227,6 +227,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
     plane_friction = walls.plane_friction
     plane_active = walls.plane_active
     plane_pass = walls.plane_pass_radius
+    wall_near = walls.near
     plane_shear = walls.plane_shear
     plane_fn = walls.plane_fn
     cyl_center = walls.cyl_center
@@ -286,7 +287,10 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
             buf_t[c, i, 0] = 0.0
             buf_t[c, i, 1] = 0.0
             buf_t[c, i, 2] = 0.0
-        for w in range(nplanes):
+        # a grain the wall lists leave out cannot touch a wall before the next build, and its
+        # wall state is clear (grains_near_walls): the loops below would only clear it again
+        near = wall_near[i] != 0
+        for w in range(nplanes if near else 0):
             if plane_active[w] == 0 or ri < plane_pass[w]:  # off, or a screen this grain passes
                 continue
             overlap, nx, ny, nz = plane_contact_geometry(
@@ -321,7 +325,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
             tx += hx
             ty += hy
             tz += hz
-        for w in range(ncyl):
+        for w in range(ncyl if near else 0):
             if cyl_active[w] == 0:
                 continue
             overlap, nx, ny, nz = cylinder_contact_geometry(
