@@ -117,19 +117,24 @@ def pair_forces(ctl, params, grains, contacts, status):
         bt = buf_t[c]
         for i in range(chunk_rows[c], chunk_rows[c + 1]):
             # grain i's data in locals: the buffer writes below could alias
-            # arrays as far as the compiler knows, which would force reloads
+            # arrays as far as the compiler knows, which would force reloads. Its
+            # velocities, spin, friction and mass are read at its first touching pair
+            # only: where the fines float (Z << 1) most rows touch nothing, and those
+            # reads, with the write-back of a zero sum below, were most of the pass's
+            # memory traffic (the same values: the same bits)
             ri = radius[i]
             xi = x[i, 0]
             yi = x[i, 1]
             zi = x[i, 2]
-            vxi = v[i, 0]
-            vyi = v[i, 1]
-            vzi = v[i, 2]
-            wxi = omega[i, 0]
-            wyi = omega[i, 1]
-            wzi = omega[i, 2]
-            mui = friction[i]
-            mi = mass[i]
+            touched = False
+            vxi = 0.0
+            vyi = 0.0
+            vzi = 0.0
+            wxi = 0.0
+            wyi = 0.0
+            wzi = 0.0
+            mui = 0.0
+            mi = 0.0
             fxi = 0.0
             fyi = 0.0
             fzi = 0.0
@@ -155,6 +160,16 @@ def pair_forces(ctl, params, grains, contacts, status):
                         phalf[p] = 0.0
                         pfn[p] = 0.0
                     continue
+                if not touched:
+                    touched = True
+                    vxi = v[i, 0]
+                    vyi = v[i, 1]
+                    vzi = v[i, 2]
+                    wxi = omega[i, 0]
+                    wyi = omega[i, 1]
+                    wzi = omega[i, 2]
+                    mui = friction[i]
+                    mi = mass[i]
                 (touching, overlap, fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, fn,
                  sx, sy, sz) = pair_contact(
                     params, dt, dx, dy, dz, ri, vxi, vyi, vzi, wxi, wyi, wzi, mi, mui,
@@ -181,12 +196,13 @@ def pair_forces(ctl, params, grains, contacts, status):
                 bt[j, 0] += tjx
                 bt[j, 1] += tjy
                 bt[j, 2] += tjz
-            bf[i, 0] += fxi
-            bf[i, 1] += fyi
-            bf[i, 2] += fzi
-            bt[i, 0] += txi
-            bt[i, 1] += tyi
-            bt[i, 2] += tzi
+            if touched:  # else the sums are +0.0 and adding them changes no bit
+                bf[i, 0] += fxi
+                bf[i, 1] += fyi
+                bf[i, 2] += fzi
+                bt[i, 0] += txi
+                bt[i, 1] += tyi
+                bt[i, 2] += tzi
 
 
 def drag_law(wx, wy, wz, porosity, radius, rho_f, mu_f):
