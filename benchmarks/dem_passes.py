@@ -55,7 +55,8 @@ def main(argv=None) -> int:
                             wkn, wks, s.force, s.torque)
     contacts = bundles.Contacts(nb.row_ptr, nb.col, pkn, pks, nb.shear, nb.half_overlap,
                                 nb.normal_force, nb.x_build, nb.chunk_rows(1),
-                                np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)))
+                                np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)),
+                                np.zeros((1, s.n), dtype=np.uint8))
     walls = bundles.Walls(pp, pn, pf, pa, g.plane_shear, g.plane_fn, cc, cr, cf, ca,
                           g.cyl_shear, g.cyl_fn, eng.walls.plane_pass_radius(),
                           eng._walls_near(eng.walls.kernel_arrays()))

@@ -125,7 +125,8 @@ def main(argv=None) -> int:
                             s.fixed, wkn, wks, s.force.copy(), s.torque.copy())
     contacts = bundles.Contacts(nb.row_ptr, nb.col, pkn, pks, nb.shear.copy(), nb.half_overlap.copy(),
                                 nb.normal_force.copy(), nb.x_build, nb.chunk_rows(1),
-                                np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)))
+                                np.zeros((1, s.n, 3)), np.zeros((1, s.n, 3)),
+                                np.zeros((1, s.n), dtype=np.uint8))
     walls = bundles.Walls(pp, pn, pf, pa, g.plane_shear.copy(), g.plane_fn.copy(), cc, cr, cf, ca,
                           g.cyl_shear.copy(), g.cyl_fn.copy(), eng.walls.plane_pass_radius(),
                           eng._walls_near(eng.walls.kernel_arrays()))

@@ -351,6 +351,7 @@ class DEMEngine:
         # per-thread force/moment buffers of the pair pass (sized at the next step)
         self._buf_f = np.zeros((0, 0, 3))
         self._buf_t = np.zeros((0, 0, 3))
+        self._touched = np.zeros((0, 0), dtype=np.uint8)
         self._chunk_rows = np.zeros(1, dtype=np.int64)
         self._chunks_of = None
         # the grains that can touch a wall before the next list build (_walls_near)
@@ -509,6 +510,7 @@ class DEMEngine:
         if self._buf_f.shape[:2] != (nthreads, s.n) or self._chunks_of is not nb:
             self._buf_f = np.zeros((nthreads, s.n, 3))
             self._buf_t = np.zeros((nthreads, s.n, 3))
+            self._touched = np.zeros((nthreads, s.n), dtype=np.uint8)
             self._chunk_rows = nb.chunk_rows(nthreads)
             self._chunks_of = nb
         pkn, pks, wkn, wks = self._stiffness(parallel)
@@ -528,7 +530,8 @@ class DEMEngine:
         contacts = bundles.Contacts(
             row_ptr=nb.row_ptr, col=nb.col, kn=pkn, ks=pks, shear=nb.shear,
             half_overlap=nb.half_overlap, normal_force=nb.normal_force, x_build=nb.x_build,
-            chunk_rows=self._chunk_rows, buf_f=self._buf_f, buf_t=self._buf_t)
+            chunk_rows=self._chunk_rows, buf_f=self._buf_f, buf_t=self._buf_t,
+            touched=self._touched)
         walls = bundles.Walls(
             plane_point=pp, plane_normal=pn, plane_friction=pf, plane_active=pa,
             plane_shear=g.plane_shear, plane_fn=g.plane_fn, cyl_center=cc, cyl_radius=cr,

@@ -208,3 +208,22 @@ def test_the_commands_layer_order_is_the_libraries():
     from erodem import cli
 
     assert cli.THREADING_LAYER_PRIORITY.split() == list(T.THREADING_LAYER_PRIORITY)
+
+
+@needs_two
+def test_every_buffer_a_chunk_touched_is_read_and_cleared():
+    """The pair pass marks the grains each chunk wrote into (``Contacts.touched``), the grain
+    pass reads only those buffers and clears them: after each call no mark and no buffered
+    force is left over, and the grains the marks skipped had nothing buffered (the forces of a
+    two-chunk run equal the one-chunk run's to round-off, the test above)."""
+    from erodem.engine import DEMEngine
+
+    state, walls = _bed()
+    eng = DEMEngine(state, walls, dt=2e-7, threads=2, parallel_min_grains=1, local_damping=0.0)
+    eng.execution = "serial"
+    for _ in range(10):
+        eng.run(20)
+        assert eng.chunks == 2
+        assert not eng._touched.any()
+        assert not eng._buf_f.any() and not eng._buf_t.any()
+    assert (eng.neighbors.half_overlap > 0).sum() > 100  # contacts were buffered

@@ -78,6 +78,10 @@ class Contacts(NamedTuple):
     #: per-chunk force and moment buffers [N], [N m], float64[chunks, n, 3]
     buf_f: np.ndarray
     buf_t: np.ndarray
+    #: 1 where chunk c wrote into grain i's buffers this step, uint8[chunks, n] (the pair
+    #: pass sets it, the grain pass reads and clears it: a grain no chunk touched skips its
+    #: buffers, which hold only zeros)
+    touched: np.ndarray
 
 
 class Walls(NamedTuple):

@@ -111,10 +111,12 @@ def pair_forces(ctl, params, grains, contacts, status):
     chunk_rows = contacts.chunk_rows
     buf_f = contacts.buf_f
     buf_t = contacts.buf_t
+    touched_by = contacts.touched
     nchunks = chunk_rows.shape[0] - 1
     for c in prange(nchunks):
         bf = buf_f[c]
         bt = buf_t[c]
+        mark = touched_by[c]
         for i in range(chunk_rows[c], chunk_rows[c + 1]):
             # grain i's data in locals: the buffer writes below could alias
             # arrays as far as the compiler knows, which would force reloads. Its
@@ -196,6 +198,7 @@ def pair_forces(ctl, params, grains, contacts, status):
                 bt[j, 0] += tjx
                 bt[j, 1] += tjy
                 bt[j, 2] += tjz
+                mark[j] = 1
             if touched:  # else the sums are +0.0 and adding them changes no bit
                 bf[i, 0] += fxi
                 bf[i, 1] += fyi
@@ -203,6 +206,7 @@ def pair_forces(ctl, params, grains, contacts, status):
                 bt[i, 0] += txi
                 bt[i, 1] += tyi
                 bt[i, 2] += tzi
+                mark[i] = 1
 
 
 def drag_law(wx, wy, wz, porosity, radius, rho_f, mu_f):
@@ -237,6 +241,7 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
     torque = grains.torque
     buf_f = contacts.buf_f
     buf_t = contacts.buf_t
+    touched_by = contacts.touched
     x_build = contacts.x_build
     plane_point = walls.plane_point
     plane_normal = walls.plane_normal
@@ -291,6 +296,12 @@ def grain_update(ctl, params, grains, contacts, walls, fluid, status):
         fy += gy
         fz += gz
         for c in range(nchunks):
+            # the buffers of a chunk that did not touch grain i hold +0.0, and adding them
+            # changes no bit: read (and clear) only the touched ones (a dilute bed's grain
+            # pass was mostly this traffic)
+            if touched_by[c, i] == 0:
+                continue
+            touched_by[c, i] = 0
             fx += buf_f[c, i, 0]
             fy += buf_f[c, i, 1]
             fz += buf_f[c, i, 2]
