@@ -15,7 +15,7 @@ from decimal import Decimal
 
 import numpy as np
 
-from erodem.config.scenario import ConstantGradient, StepGradient, TableGradient
+from erodem.config.scenario import ConstantGradient, StepGradient, TableGradient, longer_hold_step
 
 
 #: t / period within this of an integer counts as that step (t is accumulated in floating point)
@@ -34,7 +34,10 @@ class GradientSchedule:
         if isinstance(cfg, ConstantGradient):
             return cls("constant", (cfg.value,))
         if isinstance(cfg, StepGradient):
-            return cls("steps", (cfg.start, cfg.step, cfg.period, cfg.rest))
+            if cfg.hold_from is None:
+                return cls("steps", (cfg.start, cfg.step, cfg.period, cfg.rest))
+            k = longer_hold_step(cfg.start, cfg.step, cfg.hold_from)
+            return cls("steps", (cfg.start, cfg.step, cfg.period, cfg.rest, k, cfg.hold_period))
         if isinstance(cfg, TableGradient):
             return cls("table", (tuple(cfg.time), tuple(cfg.value)))
         raise TypeError(f"unknown gradient config {cfg!r}")
@@ -49,13 +52,52 @@ class GradientSchedule:
 
     def step_index(self, t: float) -> int:
         """Index of the loading step holding time t (0 for constant and table loads; -1 in the
-        rest of a ``"steps"`` load, its hold at i = 0 before the first step)."""
+        rest of a ``"steps"`` load, its hold at i = 0 before the first step). With a longer
+        hold (``hold_from``, step k0 on), the steps from k0 last ``hold_period`` each."""
         if self.kind == "steps":
             period = self.params[2]
-            rest = self.params[3] if len(self.params) > 3 else 0.0  # (start, step, period[, rest])
+            rest = self.params[3] if len(self.params) > 3 else 0.0  # (start, step, period[, rest[, k0, hold]])
             # a small tolerance keeps t = rest + k * period (accumulated in floating point) in step k
-            return int(math.floor((t - rest) / period + STEP_INDEX_TOLERANCE))
+            k = int(math.floor((t - rest) / period + STEP_INDEX_TOLERANCE))
+            if len(self.params) > 4 and k >= self.params[4]:
+                k0, hold = self.params[4], self.params[5]
+                k = k0 + int(math.floor((t - rest - k0 * period) / hold + STEP_INDEX_TOLERANCE))
+            return k
         return 0
+
+    def step_start(self, k: int) -> float:
+        """The time [s] at which step k >= 0 of a ``"steps"`` load starts (after the rest; with
+        a longer hold from step k0 on, its steps ``hold_period`` apart)."""
+        if self.kind != "steps":
+            raise ValueError(f"a {self.kind!r} load has no steps")
+        period = self.params[2]
+        rest = self.params[3] if len(self.params) > 3 else 0.0
+        if len(self.params) > 4 and k > self.params[4]:
+            k0, hold = self.params[4], self.params[5]
+            return rest + k0 * period + (k - k0) * hold
+        return rest + k * period
+
+    def same_history(self, other: "GradientSchedule", until: float) -> str | None:
+        """None where ``other`` applies the same gradients as this load at every time up to
+        ``until`` [s] (the same rest, the same steps starting at the same times); else where
+        they first differ, in words. Both must be ``"steps"`` loads."""
+        if self.kind != "steps" or other.kind != "steps":
+            return f"only ramps of steps can be compared (a {self.kind!r} and a {other.kind!r} load)"
+        rest_a = self.params[3] if len(self.params) > 3 else 0.0
+        rest_b = other.params[3] if len(other.params) > 3 else 0.0
+        if min(rest_a, rest_b) < until and rest_a != rest_b:
+            return f"the rest: {rest_a:g} s against {rest_b:g} s"
+        k = 0
+        # a step that starts at ``until`` (to round-off: times are accumulated) is compared too
+        until = until + STEP_INDEX_TOLERANCE * max(abs(until), 1.0)
+        while min(self.step_start(k), other.step_start(k)) <= until:
+            ta, tb = self.step_start(k), other.step_start(k)
+            if not math.isclose(ta, tb, rel_tol=1e-12, abs_tol=1e-12):
+                return f"step {k} starts at t = {ta:g} s against {tb:g} s"
+            if self.step_value(k) != other.step_value(k):
+                return f"step {k} (from t = {ta:g} s): i = {self.step_value(k):g} against {other.step_value(k):g}"
+            k += 1
+        return None
 
     def step_value(self, k: int) -> float:
         """The gradient of the k-th step of a ``"steps"`` load, as the user wrote it (0 for

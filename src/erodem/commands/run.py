@@ -1,8 +1,13 @@
-"""``erodem run [SCENARIO] [-o RUN_DIR] [--resume | --overwrite | --from-rest SOURCE_RUN_DIR]``.
+"""``erodem run [SCENARIO] [-o RUN_DIR] [--resume | --overwrite | --from-rest SOURCE_RUN_DIR |
+--from-checkpoint KEPT]``.
 
 ``--from-rest`` starts the run at the end of the rest (``loading.gradient.rest``) of the run
 in SOURCE_RUN_DIR, whose scenario differs from this one only in the ramp after the rest
 (:mod:`erodem.simulation.branch`): the same run as from t = 0, for the cost of its ramp.
+``--from-checkpoint`` starts it from a checkpoint another run kept (one in a run folder, or
+in its ``steps/`` folder, where benchmarks/keep_step_checkpoints.py keeps one per gradient
+step): the scenario may differ only in its ramp, and that ramp must apply the same gradients
+up to the checkpoint's time (the same ramp held longer from a later step, ``hold_from``).
 
 Exit status: 0 when the run completed; 2 when it could not start or failed (a bad
 scenario, a folder that already holds a run, an unusable checkpoint, a blow-up; the
@@ -29,6 +34,9 @@ def add_arguments(parser):
     mode.add_argument("--from-rest", metavar="SOURCE_RUN_DIR", default=None,
                       help="start at the end of the rest of the run in SOURCE_RUN_DIR (its scenario "
                            "the same but for the ramp after the rest)")
+    mode.add_argument("--from-checkpoint", metavar="KEPT", default=None,
+                      help="start from a checkpoint another run kept (in its run folder or its steps/ "
+                           "folder; its scenario the same but for a ramp that agrees up to that time)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
 
@@ -49,6 +57,18 @@ def run(args) -> int:
             rest = branch_from_rest(sim.scenario, source, args.output)
             print(f"erodem run: starting at the end of the rest (t = {rest:g} s) of the run in {source}",
                   file=sys.stderr)
+        kept = getattr(args, "from_checkpoint", None)
+        if kept is not None:
+            from pathlib import Path
+
+            from erodem.simulation.branch import branch_from_checkpoint
+
+            kept = Path(kept)
+            origin = kept.parent.parent if kept.parent.name == "steps" else kept.parent
+            t_kept = branch_from_checkpoint(sim.scenario, origin, kept, args.output)
+            print(f"erodem run: starting from {kept.name} (t = {t_kept:g} s) of the run in {origin}",
+                  file=sys.stderr)
+            source = origin
         summary = sim.run(resume=args.resume or source is not None, progress=not args.no_progress,
                           overwrite=getattr(args, "overwrite", False))
         if not args.no_report:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from decimal import Decimal
 from pathlib import Path
 from typing import Annotated, ClassVar, Literal, Union
 
@@ -508,7 +509,8 @@ class ConstantGradient(_Section):
 
 
 class StepGradient(_Section):
-    """i = start + step * floor((t - rest) / period) from t = rest on; i = 0 before (the rest)."""
+    """i = start + step * floor((t - rest) / period) from t = rest on; i = 0 before (the rest).
+    With hold_from, the steps from that gradient on are held hold_period each."""
 
     kind: Literal["steps"]
     start: NonNegative
@@ -519,6 +521,37 @@ class StepGradient(_Section):
                          "specimen packed not at rest settles under water, the fluid's drag on it, "
                          "before the ramp; the run's conclusion reads the steps after it "
                          "(docs/outputs.md, \"A rest before the ramp\")")
+    hold_from: NonNegative | None = Field(
+        None, description="the gradient of the first step held hold_period instead of period: that "
+                          "step and every later one are held longer (a run that shares another's ramp "
+                          "up to that step can start from its checkpoint there, benchmarks/"
+                          "keep_step_checkpoints.py); none: every step is held period")
+    hold_period: bounded(gt=0.0, unit="s") | None = Field(
+        None, description="[s] the hold of the steps from hold_from on")
+
+    @model_validator(mode="after")
+    def _longer_hold(self):
+        if (self.hold_from is None) != (self.hold_period is None):
+            given, missing = ("hold_from", "hold_period") if self.hold_period is None else ("hold_period", "hold_from")
+            raise ValueError(f"{given} is given without {missing}: give both (the first gradient held "
+                             f"longer and its hold [s]) or neither")
+        if self.hold_from is not None and longer_hold_step(self.start, self.step, self.hold_from) is None:
+            raise ValueError(f"hold_from = {self.hold_from:g} is not a gradient of this ramp "
+                             f"(start {self.start:g}, step {self.step:g}: start + k x step, k = 0, 1, ...)")
+        return self
+
+
+def longer_hold_step(start: float, step: float, hold_from: float) -> int | None:
+    """The index k of the ramp's step whose gradient, start + k step (in decimal arithmetic on
+    the numbers as written), is ``hold_from``; None where no step has it."""
+    d = Decimal(repr(float(hold_from))) - Decimal(repr(float(start)))
+    s = Decimal(repr(float(step)))
+    if s == 0:
+        return 0 if d == 0 else None
+    k = d / s
+    if k < 0 or k != k.to_integral_value():
+        return None
+    return int(k)
 
 
 class TableGradient(_Section):

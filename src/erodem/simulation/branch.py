@@ -1,4 +1,5 @@
-"""Starting a run at the end of another run's rest (``erodem run --from-rest``).
+"""Starting a run at the end of another run's rest (``erodem run --from-rest``), or from a
+checkpoint it kept at a gradient step (``erodem run --from-checkpoint``).
 
 A rest (``loading.gradient.rest``) holds i = 0 while a specimen settles under water; it can
 cost hours (the experiment's element rests 0.2 s, ~1.6 h on one thread). Runs that differ
@@ -15,6 +16,12 @@ Only a scenario equal to the source's in everything but the ramp after the rest 
 gradient's ``start``, ``step`` and ``period``, ``loading.duration``,
 ``loading.stop_after_failure``, ``name``) may start there; any other difference is refused,
 naming the fields.
+
+The same holds at a later step for a ramp that agrees with the source's up to it: the same
+ramp with a longer hold from a step on (``loading.gradient.hold_from``), started from the
+source's checkpoint inside that step's first period (:func:`branch_from_checkpoint`; the
+source keeps one checkpoint, overwritten, so benchmarks/keep_step_checkpoints.py copies one
+per step while it runs).
 """
 
 from __future__ import annotations
@@ -26,12 +33,13 @@ from pathlib import Path
 
 from erodem.simulation.errors import RunFolderError
 
-__all__ = ["branch_from_rest", "ramp_only_differences"]
+__all__ = ["branch_from_checkpoint", "branch_from_rest", "ramp_only_differences"]
 
 #: what may differ between a run and the run whose rest it starts from (dotted keys of the
 #: resolved scenario)
 RAMP_KEYS = ("name", "loading.duration", "loading.stop_after_failure", "loading.gradient.start",
-             "loading.gradient.step", "loading.gradient.period")
+             "loading.gradient.step", "loading.gradient.period", "loading.gradient.hold_from",
+             "loading.gradient.hold_period")
 
 
 def _flat(doc: dict, prefix: str = "") -> dict:
@@ -61,11 +69,8 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
     there. Returns the rest's duration [s]. Refused (:class:`RunFolderError`) where the source
     kept no rest checkpoint, or where ``scenario`` differs from the source's in more than its ramp.
     """
-    from erodem.io.outputs import write_pvd
-    from erodem.simulation.checkpoint import check_checkpoint, read_checkpoint_part
-    from erodem.simulation.driver import (CHECKPOINT_FILE, REST_CHECKPOINT_FILE, SPECIMEN_FILE,
-                                          describe_run)
-    from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE, SERIES_FILE
+    from erodem.simulation.driver import REST_CHECKPOINT_FILE
+    from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE
 
     source, target = Path(source_dir), Path(target_dir)
     rest = scenario.loading.rest if scenario.loading is not None else 0.0
@@ -81,9 +86,63 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
         raise RunFolderError(
             f"--from-rest: this scenario differs from the one {source} ran in {', '.join(differing)}; "
             f"only the ramp after the rest may differ ({', '.join(RAMP_KEYS)})")
+    _fill(source, kept, target, f"started at the end of the rest (t = {rest:g} s) of the run in "
+                                f"{source.resolve()}: its specimen, checkpoint, series and snapshots up to there",
+          "--from-rest")
+    return rest
+
+
+def branch_from_checkpoint(scenario, source_dir: str | Path, kept: str | Path, target_dir: str | Path) -> float:
+    """Fill ``target_dir`` (empty or absent) from a checkpoint ``kept`` of the run in
+    ``source_dir`` (one kept at a gradient step's start by benchmarks/keep_step_checkpoints.py),
+    so that ``Simulation(scenario, target_dir).run(resume=True)`` runs ``scenario`` on from
+    there: the run it would have been from t = 0, where the two ramps applied the same
+    gradients up to the checkpoint's time (the same ramp with a longer hold from a later step,
+    ``loading.gradient.hold_from``). Returns the checkpoint's time [s].
+
+    Refused (:class:`RunFolderError`, naming what differs) where ``scenario`` differs from the
+    source's outside its ramp (:data:`RAMP_KEYS`), or where its ramp applies other gradients
+    before the checkpoint's time (:meth:`erodem.schedules.GradientSchedule.same_history`).
+    """
+    from erodem.config.scenario import parse_scenario_text
+    from erodem.schedules import GradientSchedule
+    from erodem.simulation.checkpoint import check_checkpoint
+    from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE
+
+    source, target, kept = Path(source_dir), Path(target_dir), Path(kept)
+    if not kept.exists():
+        raise RunFolderError(f"--from-checkpoint: no checkpoint {kept}")
+    t_kept = check_checkpoint(kept)
+    resolved = (source / RESOLVED_SCENARIO_FILE).read_text()
+    differing = ramp_only_differences(resolved, scenario.to_toml())
+    if differing:
+        raise RunFolderError(
+            f"--from-checkpoint: this scenario differs from the one {source} ran in {', '.join(differing)}; "
+            f"only the ramp may differ ({', '.join(RAMP_KEYS)})")
+    ran = GradientSchedule.from_config(parse_scenario_text(resolved).loading.gradient)
+    differs = ran.same_history(GradientSchedule.from_config(scenario.loading.gradient), t_kept)
+    if differs is not None:
+        raise RunFolderError(
+            f"--from-checkpoint: before the checkpoint's time (t = {t_kept:g} s) this scenario's ramp "
+            f"applies other gradients than the one {source} ran: {differs}")
+    _fill(source, kept, target, f"started from the checkpoint {kept.name} (t = {t_kept:g} s) of the run in "
+                                f"{source.resolve()}: its specimen, that checkpoint, its series and snapshots "
+                                f"up to there", "--from-checkpoint")
+    return t_kept
+
+
+def _fill(source: Path, kept: Path, target: Path, note: str, what: str) -> None:
+    """Copy into ``target`` (empty or absent) the source run's specimen, the checkpoint
+    ``kept`` as the target's own, the source's series (the resumed run keeps its rows up to
+    the checkpoint's time) and the snapshots and VTK files the checkpoint lists; log ``note``."""
+    from erodem.io.outputs import write_pvd
+    from erodem.simulation.checkpoint import check_checkpoint, read_checkpoint_part
+    from erodem.simulation.driver import CHECKPOINT_FILE, SPECIMEN_FILE, describe_run
+    from erodem.simulation.outputs import SERIES_FILE
+
     found = describe_run(target) if target.exists() else None
     if found is not None:
-        raise RunFolderError(f"--from-rest: {target} already holds {found}; give another -o folder")
+        raise RunFolderError(f"{what}: {target} already holds {found}; give another -o folder")
     check_checkpoint(kept)
     target.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(source / SPECIMEN_FILE, target / SPECIMEN_FILE)
@@ -105,6 +164,4 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
         write_pvd(target / "vtk", [(float(t), kind, target / "vtk" / name) for t, kind, name in vtk])
     stamp = datetime.now().strftime("%Y-%m-%d %H:%M:%S,%f")[:-3]
     with open(target / "run.log", "a") as log_file:
-        log_file.write(f"{stamp} INFO started at the end of the rest (t = {rest:g} s) of the run in "
-                       f"{source.resolve()}: its specimen, checkpoint, series and snapshots up to there\n")
-    return rest
+        log_file.write(f"{stamp} INFO {note}\n")
