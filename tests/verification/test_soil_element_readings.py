@@ -182,6 +182,10 @@ def test_the_experiment_at_ten_times_its_ramp_lifts_off_whole_at_its_first_step_
 
 
 FINE_BANDS = ("0.5-0.6mm", "0.6-0.7mm", "0.7-0.8mm", "0.8-0.9mm", "0.9-1.0mm")
+#: the gradient at which a free fine of each band floats in the element (its drag and pressure
+#: gradient force against its buoyant weight, erodem.coupling.flotation on the element's
+#: specimen: the band headings of docs/soil-element.md's fines table)
+BAND_FLOTATION = (0.48, 0.60, 0.72, 0.83, 0.92)
 
 
 def _band_velocities():
@@ -212,3 +216,10 @@ def test_the_experiments_fines_turn_in_order_of_size_as_the_free_fines_balance_s
         assert grad == 0.5
         assert all(a > b for a, b in zip(bands, bands[1:])), (t, bands)
         assert max(bands) < 0.0
+    # i = 0.6 (0.85 s, mid-step), still in order of size: the band whose flotation gradient the
+    # ramp passed a step ago (0.48) rises; the two it reaches only two steps on (0.83, 0.92)
+    # sink; the bands in between (0.60, 0.72) are at their turn (+0.13 and -0.006 mm/s)
+    grad, bands = v[("experiment", 0.85)]
+    assert grad == 0.6 and all(a > b for a, b in zip(bands, bands[1:])), bands
+    assert BAND_FLOTATION[0] < grad - 0.1 and bands[0] > 0.0
+    assert min(BAND_FLOTATION[3:]) > grad + 0.2 and max(bands[3:]) < 0.0
