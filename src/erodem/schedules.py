@@ -55,12 +55,10 @@ class GradientSchedule:
         rest of a ``"steps"`` load, its hold at i = 0 before the first step). With a longer
         hold (``hold_from``, step k0 on), the steps from k0 last ``hold_period`` each."""
         if self.kind == "steps":
-            period = self.params[2]
-            rest = self.params[3] if len(self.params) > 3 else 0.0  # (start, step, period[, rest[, k0, hold]])
+            period, rest, k0, hold = self._timing()
             # a small tolerance keeps t = rest + k * period (accumulated in floating point) in step k
             k = int(math.floor((t - rest) / period + STEP_INDEX_TOLERANCE))
-            if len(self.params) > 4 and k >= self.params[4]:
-                k0, hold = self.params[4], self.params[5]
+            if k0 is not None and k >= k0:
                 k = k0 + int(math.floor((t - rest - k0 * period) / hold + STEP_INDEX_TOLERANCE))
             return k
         return 0
@@ -70,12 +68,16 @@ class GradientSchedule:
         a longer hold from step k0 on, its steps ``hold_period`` apart)."""
         if self.kind != "steps":
             raise ValueError(f"a {self.kind!r} load has no steps")
-        period = self.params[2]
-        rest = self.params[3] if len(self.params) > 3 else 0.0
-        if len(self.params) > 4 and k > self.params[4]:
-            k0, hold = self.params[4], self.params[5]
+        period, rest, k0, hold = self._timing()
+        if k0 is not None and k > k0:
             return rest + k0 * period + (k - k0) * hold
         return rest + k * period
+
+    def _timing(self) -> tuple:
+        """(period, rest, k0, hold) of a ``"steps"`` load, whose params are (start, step, period[,
+        rest[, k0, hold]]): k0 and hold None without a longer hold."""
+        p = self.params
+        return p[2], (p[3] if len(p) > 3 else 0.0), (p[4] if len(p) > 4 else None), (p[5] if len(p) > 5 else None)
 
     def same_history(self, other: "GradientSchedule", until: float) -> str | None:
         """None where ``other`` applies the same gradients as this load at every time up to
@@ -83,8 +85,7 @@ class GradientSchedule:
         they first differ, in words. Both must be ``"steps"`` loads."""
         if self.kind != "steps" or other.kind != "steps":
             return f"only ramps of steps can be compared (a {self.kind!r} and a {other.kind!r} load)"
-        rest_a = self.params[3] if len(self.params) > 3 else 0.0
-        rest_b = other.params[3] if len(other.params) > 3 else 0.0
+        rest_a, rest_b = self._timing()[1], other._timing()[1]
         if min(rest_a, rest_b) < until and rest_a != rest_b:
             return f"the rest: {rest_a:g} s against {rest_b:g} s"
         k = 0
