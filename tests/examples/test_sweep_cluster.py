@@ -49,7 +49,7 @@ def cluster():
     from distributed import Client, LocalCluster
 
     with dask.config.set(LOCK_LEASE):
-        c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+        c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
         client = Client(c)
         yield client
         client.close()
@@ -126,7 +126,6 @@ def test_worker_killed_mid_run_table_complete_resume_adds_nothing(tmp_path, clus
 # the command line's dashboard wants port 8787; when another cluster holds it, Dask warns,
 # takes a free port, and leaves the socket that failed to bind to the garbage collector
 # (collected below, inside this test's filters)
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
 @pytest.mark.filterwarnings("ignore:unclosed <socket.socket:ResourceWarning")
 def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
     import gc

@@ -5,6 +5,12 @@ item 2): each worker's run stops at an exchange with a checkpoint, the sweep rec
 checkpoints to completed runs.
 
 Two 36-grain runs of 6 ms (300 exchanges); ~40 s in all on 2 cores.
+
+The signal goes once both runs have passed 1.5 ms. On a loaded machine one run can start
+seconds after the other (its worker busy, a cache being read) and be near its end by then
+(seen once in CI, 2026-12-25: one run had finished). So a run that was within
+END_MARGIN_S of its end at the signal may be ``ok``; every other run must be ``interrupted``,
+and the one behind always is.
 """
 
 import json
@@ -23,6 +29,9 @@ DURATION_S = 6e-3
 SIGNAL_AFTER_S = 1.5e-3
 START_TIMEOUT_S = 240
 STOP_TIMEOUT_S = 180
+#: a run this close to its end at the signal [s] may finish before the signal reaches it (25
+#: exchanges, ~1 s of wall time; a signal arrives within milliseconds)
+END_MARGIN_S = 0.5e-3
 
 
 def _erodem(*args):
@@ -57,17 +66,25 @@ def test_sigterm_to_a_sweep_records_its_runs_interrupted_and_resume_finishes_the
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the runs did not start in time"
             time.sleep(0.1)
+        at_signal = [_series_time(r) for r in runs]
         os.killpg(proc.pid, signal.SIGTERM)  # the client and both workers
         _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 128 + signal.SIGTERM, err
-    rows = read_rows(out / "results.csv")
-    assert sorted(r["status"] for r in rows) == ["interrupted", "interrupted"], rows
-    for r in runs:
+    rows = {r["seed"]: r["status"] for r in read_rows(out / "results.csv")}
+    assert sorted(rows) == ["1", "2"], rows  # both recorded
+    assert min(at_signal) < DURATION_S - END_MARGIN_S  # (the wait above makes it ~1.5 ms)
+    for r, t in zip(runs, at_signal):
         summary = json.loads((r / "summary.json").read_text())
-        assert summary["status"] == "interrupted" and summary["simulated_time_s"] < DURATION_S
+        status = rows[r.name.rsplit("-", 1)[1]]
+        if t < DURATION_S - END_MARGIN_S:  # running at the signal: stopped there
+            assert status == "interrupted", (rows, at_signal)
+        if status == "interrupted":
+            assert summary["status"] == "interrupted" and summary["simulated_time_s"] < DURATION_S
+        else:
+            assert status == "ok" and summary["status"] == "completed", (rows, at_signal)
     assert "interrupted" in (out / "report.md").read_text()
 
     done = subprocess.run(_erodem("sweep", sweep, "-o", out, "--resume", "--workers", 2, "--no-progress"),
@@ -77,4 +94,5 @@ def test_sigterm_to_a_sweep_records_its_runs_interrupted_and_resume_finishes_the
     for r in runs:
         summary = json.loads((r / "summary.json").read_text())
         assert summary["status"] == "completed" and summary["simulated_time_s"] == pytest.approx(DURATION_S)
-        assert "resumed from t =" in (r / "run.log").read_text()
+        if rows[r.name.rsplit("-", 1)[1]] == "interrupted":
+            assert "resumed from t =" in (r / "run.log").read_text()

@@ -11,6 +11,7 @@
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -64,7 +65,6 @@ def _attempts(out, run_id):
     return (out / "runs" / run_id / "attempts.log").read_text().splitlines()
 
 
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
 def test_a_raising_run_is_retried_by_dask_then_recorded_and_the_sweep_goes_on(tmp_path):
     spec = _file_sweep(tmp_path, 'replicates = 2\n[[points]]\nname = "ok"\n[[points]]\nname = "raise"\n')
     out = tmp_path / "out"
@@ -95,7 +95,26 @@ def test_a_raising_run_is_retried_by_dask_then_recorded_and_the_sweep_goes_on(tm
     assert "(after 0 retries)" in read_rows(out / "results.csv")[-1]["error"]
 
 
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
+def test_a_sweep_without_a_dashboard_takes_no_fixed_port(tmp_path):
+    """dashboard_address=None: Dask's HTTP server on a free port, not 8787. With 8787 taken
+    (here by this test; in the suite by a parallel test's cluster) Dask warned "Port 8787 is
+    already in use" and tornado leaked the socket that failed to bind, failing a later test
+    under the suite's ``error`` filter (2026-12-25). Any such warning fails this test."""
+    spec = _file_sweep(tmp_path, 'replicates = 1\n[[points]]\nname = "ok"\n')
+    held = socket.socket()
+    try:
+        held.bind(("", 8787))
+        held.listen()
+    except OSError:  # taken already (a dashboard on this machine): the case itself
+        pass
+    try:
+        outcome = run_sweep(spec, tmp_path / "out", workers=1, progress=False, dashboard_address=None,
+                            runner=stub_run, echo=lambda *_: None)
+    finally:
+        held.close()
+    assert (outcome.ok, outcome.failed) == (1, 0)
+
+
 def test_a_run_whose_worker_dies_each_time_ends_as_killed_worker_and_the_sweep_goes_on(tmp_path):
     spec = _file_sweep(tmp_path, 'replicates = 1\n[[points]]\nname = "ok"\n[[points]]\nname = "die"\n')
     out = tmp_path / "out"
@@ -120,7 +139,6 @@ run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2, progress=False, dashb
 """
 
 
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
 def test_sweep_killed_half_way_then_resumed_has_every_row_once(tmp_path):
     spec_path = write_sweep(tmp_path, 'replicates = 4\n[grid]\nname = ["slow", "ok"]\n', base=FILE_BASE)
     (tmp_path / "specimen.h5").write_bytes(b"")
@@ -195,7 +213,7 @@ def test_two_tasks_on_one_run_folder_never_overlap(tmp_path):
     # a resumed sweep's task and a still-running task of the killed sweep, on a remote cluster
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=3, threads_per_worker=1, processes=False, dashboard_address=None) as c, \
+    with LocalCluster(n_workers=3, threads_per_worker=1, processes=False, dashboard_address=":0") as c, \
             Client(c) as client:
         a = client.submit(hold_run_lock, str(tmp_path / "p000-1"), 0.5, pure=False)
         b = client.submit(hold_run_lock, str(tmp_path / "p000-1"), 0.5, pure=False)
@@ -211,7 +229,7 @@ def test_a_sweep_on_a_scheduler_given_by_address(tmp_path, monkeypatch):
 
     spec = _file_sweep(tmp_path, 'replicates = 3\n')
     out = tmp_path / "out"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
         outcome = run_sweep(spec, out, scheduler=c.scheduler_address, progress=False, runner=stub_run,
                             echo=lambda *_: None)
     assert (outcome.ok, outcome.failed, outcome.submitted) == (3, 0, 3)

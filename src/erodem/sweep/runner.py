@@ -58,6 +58,8 @@ SWEEP_RECORD = "sweep.json"
 SWEEP_FILES = (RESULTS, SUMMARY, REPORT, SWEEP_RECORD, "sweep.toml", "runs", "figures")
 #: seconds the sweep waits for its interrupted runs to write their checkpoints and rows
 INTERRUPT_WAIT_S = 600
+#: tasks the local cluster's scheduler sends a worker per thread (a run is long: no queue)
+WORKER_SATURATION = 1.0
 
 
 class SweepInterrupted(Exception):
@@ -136,7 +138,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     progress : bool
         A progress bar over the runs.
     dashboard_address : str or None
-        Dashboard of the local cluster (None: no dashboard).
+        Dashboard of the local cluster (None: no dashboard, and no fixed port taken).
     runner : callable, optional
         The task function (default :func:`erodem.sweep.tasks.run_point`); it must be
         importable on the workers and have its signature and result.
@@ -299,30 +301,40 @@ class _ClientSignals:
 
 def _stop_runs(c, futures, table, spec, signum, echo) -> None:
     """Ask every worker to stop its runs at the next exchange, cancel the runs not started,
-    and record the rows of the stopped ones (``interrupted``) as they come."""
+    and record the rows of the stopped ones (``interrupted``) and of those that had ended
+    (``ok`` or ``interrupted``) as they come."""
     from distributed import as_completed
 
     try:
         c.run(_tasks.request_stop, signum)
-        processing = {k for keys in c.processing().values() for k in keys}
+        states = c.run_on_scheduler(_task_states, keys=list(futures))
     except Exception:  # the cluster is going away with the signal: nothing more to record
         return
-    running = [(f, t) for f, t in futures.values() if f.status == "pending" and f.key in processing]
-    c.cancel([f for f, t in futures.values() if f.status == "pending" and f.key not in processing])
-    # runs that ended before the request (a small run stops within an exchange of the signal
-    # its worker got directly) and that the sweep's loop had not yet recorded (``futures``
-    # holds only those): their rows now. Without this a sweep whose runs all stopped first
-    # recorded none of them (seen once in CI, 2026-12-24)
-    for f, t in futures.values():
-        if f.status == "finished":
-            _record(f, t, 0, spec, table)
-    echo(f"erodem sweep: interrupted by {signal.Signals(signum).name}: stopping {len(running)} "
+    # the scheduler's word, not the client's: a run its worker stopped within an exchange of
+    # the signal is already done on the scheduler while the client's future may still read
+    # "pending". Cancelling by the client's status lost such a run's row (seen in CI,
+    # 2026-12-25); and a run that had ended before the signal was recorded by nobody before
+    # the finished ones were looked for here (2026-12-24)
+    not_started = [f for f, t in futures.values() if states.get(f.key, "released") in _NOT_STARTED]
+    c.cancel(not_started)
+    started = [(f, t) for f, t in futures.values() if states.get(f.key, "released") not in _NOT_STARTED]
+    running = sum(states.get(f.key) == "processing" for f, _ in started)
+    echo(f"erodem sweep: interrupted by {signal.Signals(signum).name}: stopping {running} "
          f"running run(s) at their next exchange")
     try:
-        for f in as_completed([f for f, _ in running], timeout=INTERRUPT_WAIT_S):
-            _record(f, next(t for g, t in running if g.key == f.key), 0, spec, table)
+        for f in as_completed([f for f, _ in started], timeout=INTERRUPT_WAIT_S):
+            _record(f, next(t for g, t in started if g.key == f.key), 0, spec, table)
     except Exception:  # a worker that died with the signal, or the wait ran out
         pass
+
+
+#: scheduler task states of a run no worker has begun: cancelled at a stop
+_NOT_STARTED = frozenset({"released", "waiting", "queued", "no-worker"})
+
+
+def _task_states(dask_scheduler, keys) -> dict:
+    """On the scheduler: each key's task state ("processing", "memory", "queued", ...)."""
+    return {k: ts.state for k in keys if (ts := dask_scheduler.tasks.get(k)) is not None}
 
 
 # ------------------------------------------------------------------ Dask
@@ -331,6 +343,7 @@ def _connect(*, workers, scheduler, client, dashboard_address, threads_per_run):
     if client is not None:
         yield client
         return
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -344,8 +357,12 @@ def _connect(*, workers, scheduler, client, dashboard_address, threads_per_run):
             c.close()
         return
     n = workers or default_workers(threads_per_run)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=dashboard_address)
+    # one run per worker at a time: Dask's default saturation (1.1) hands a one-thread worker
+    # two runs, so a worker that connects a little late can sit idle while another holds the
+    # second run queued behind its first
+    with dask.config.set({"distributed.scheduler.worker-saturation": WORKER_SATURATION}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               **_dashboard_options(dashboard_address))
     try:
         c = Client(cluster)
         try:
@@ -354,6 +371,17 @@ def _connect(*, workers, scheduler, client, dashboard_address, threads_per_run):
             c.close()
     finally:
         cluster.close()
+
+
+def _dashboard_options(address: str | None) -> dict:
+    """LocalCluster options for a dashboard at ``address``, or for none: Dask's scheduler
+    serves HTTP (health, metrics) even without a dashboard, by default on 8787, so "none"
+    is no dashboard on a free port. Not 8787: a second cluster (another sweep, a parallel
+    test) would find it taken, warn, and leak the socket that failed to bind (tornado's
+    ``bind_sockets``; under the suite's ``error`` filter a later test failed, 2026-12-25)."""
+    if address is None:
+        return {"dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
+    return {"dashboard_address": address}
 
 
 def _execute(spec, out, pending, table, already, *, workers, scheduler, client, retries,
