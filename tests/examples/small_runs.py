@@ -5,7 +5,9 @@
 - :func:`quick_text`: the embedded quick scenario with another load, duration and output
   intervals (its automatic DEM step);
 - :func:`specimen_file` + :data:`FILE_SCENARIO`: a packed specimen file (tests/conftest.py's
-  tiny specimen) and a scenario that runs on it through the command line.
+  tiny specimen) and a scenario that runs on it through the command line;
+- :func:`same_series`: two runs' time series, asserted equal bit for bit (a branched run
+  against the run from t = 0).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from erodem.domain.walls import WallSet
+from erodem.io.outputs import read_series
 from erodem.simulation import DEFAULT_SCENARIO
 from erodem.state import ParticleState
 
@@ -105,3 +108,13 @@ def file_scenario(folder: Path, duration: float) -> Path:
     path = Path(folder) / f"scenario-{duration:g}.toml"
     path.write_text(FILE_SCENARIO.replace("DURATION", repr(duration)))
     return path
+
+
+def same_series(run_a: Path, run_b: Path) -> dict:
+    """Assert that two run folders' ``timeseries.csv`` have the same columns and the same
+    values bit for bit (NaN equal to NaN); returns the second run's series."""
+    a, b = (read_series(Path(r) / "timeseries.csv") for r in (run_a, run_b))
+    assert list(a) == list(b)
+    for column in a:
+        assert np.array_equal(np.asarray(a[column]), np.asarray(b[column]), equal_nan=True), column
+    return b

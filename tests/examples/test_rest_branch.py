@@ -9,7 +9,7 @@ import pytest
 from erodem.cli import main
 from erodem.io.outputs import read_series
 from erodem.simulation.driver import REST_CHECKPOINT_FILE
-from tests.examples.small_runs import FILE_SCENARIO, specimen_file
+from tests.examples.small_runs import FILE_SCENARIO, same_series, specimen_file
 
 REST, PERIOD = 2e-4, 2e-4  # s: 10 exchanges each
 DURATION = REST + 2 * PERIOD
@@ -48,10 +48,7 @@ def test_the_run_with_a_rest_keeps_its_checkpoint_at_the_rests_end(runs):
 
 
 def test_the_branched_run_is_the_run_from_zero_bit_for_bit(runs):
-    whole, branched = (read_series(runs / name / "timeseries.csv") for name in ("scaled", "scaled-from-rest"))
-    assert list(whole) == list(branched)
-    for column in whole:
-        assert np.array_equal(np.asarray(whole[column]), np.asarray(branched[column]), equal_nan=True), column
+    branched = same_series(runs / "scaled", runs / "scaled-from-rest")
     g = np.asarray(branched["gradient"])
     assert g[0] == 0.0 and g[-1] == 2.0  # the rest, then the scaled ramp
     log = (runs / "scaled-from-rest" / "run.log").read_text()

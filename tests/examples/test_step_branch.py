@@ -12,9 +12,8 @@ import pytest
 
 from erodem.cli import main
 from erodem.config.scenario import ScenarioError, parse_scenario_text
-from erodem.io.outputs import read_series
 from erodem.schedules import GradientSchedule
-from tests.examples.small_runs import FILE_SCENARIO, specimen_file
+from tests.examples.small_runs import FILE_SCENARIO, same_series, specimen_file
 
 REST, PERIOD = 2e-4, 2e-4  # s: 10 exchanges each
 HOLD = 2 * PERIOD  # the longer hold, from the second step (i = 0.2) on
@@ -82,10 +81,7 @@ def test_a_longer_hold_off_the_ramp_or_half_given_is_refused(extra, field):
 
 
 def test_the_branched_run_is_the_run_from_zero_bit_for_bit(runs):
-    whole, branched = (read_series(runs / name / "timeseries.csv") for name in ("longer", "longer-branched"))
-    assert list(whole) == list(branched)
-    for column in whole:
-        assert np.array_equal(np.asarray(whole[column]), np.asarray(branched[column]), equal_nan=True), column
+    branched = same_series(runs / "longer", runs / "longer-branched")
     g = np.asarray(branched["gradient"])
     assert sorted(set(g.tolist())) == [0.0, 0.1, 0.2, 0.3]
     assert np.count_nonzero(g == 0.2) == 2 * np.count_nonzero(g == 0.1) > 0  # twice the first step's hold
