@@ -76,9 +76,9 @@ def test_sigterm_to_a_sweep_records_its_runs_interrupted_and_resume_finishes_the
     rows = {r["seed"]: r["status"] for r in read_rows(out / "results.csv")}
     assert sorted(rows) == ["1", "2"], rows  # both recorded
     assert min(at_signal) < DURATION_S - END_MARGIN_S  # (the wait above makes it ~1.5 ms)
-    for r, t in zip(runs, at_signal):
+    statuses = [rows[r.name.rsplit("-", 1)[1]] for r in runs]  # run folder p000-<seed>
+    for r, t, status in zip(runs, at_signal, statuses):
         summary = json.loads((r / "summary.json").read_text())
-        status = rows[r.name.rsplit("-", 1)[1]]
         if t < DURATION_S - END_MARGIN_S:  # running at the signal: stopped there
             assert status == "interrupted", (rows, at_signal)
         if status == "interrupted":
@@ -91,8 +91,8 @@ def test_sigterm_to_a_sweep_records_its_runs_interrupted_and_resume_finishes_the
                           capture_output=True, text=True, timeout=START_TIMEOUT_S)
     assert done.returncode == 0, done.stderr
     assert sorted(r["status"] for r in read_rows(out / "results.csv")) == ["ok", "ok"]
-    for r in runs:
+    for r, status in zip(runs, statuses):
         summary = json.loads((r / "summary.json").read_text())
         assert summary["status"] == "completed" and summary["simulated_time_s"] == pytest.approx(DURATION_S)
-        if rows[r.name.rsplit("-", 1)[1]] == "interrupted":
+        if status == "interrupted":
             assert "resumed from t =" in (r / "run.log").read_text()

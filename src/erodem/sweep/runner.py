@@ -315,15 +315,16 @@ def _stop_runs(c, futures, table, spec, signum, echo) -> None:
     # "pending". Cancelling by the client's status lost such a run's row (seen in CI,
     # 2026-12-25); and a run that had ended before the signal was recorded by nobody before
     # the finished ones were looked for here (2026-12-24)
-    not_started = [f for f, t in futures.values() if states.get(f.key, "released") in _NOT_STARTED]
+    started, not_started = [], []
+    for f, _ in futures.values():
+        (not_started if states.get(f.key, "released") in _NOT_STARTED else started).append(f)
     c.cancel(not_started)
-    started = [(f, t) for f, t in futures.values() if states.get(f.key, "released") not in _NOT_STARTED]
-    running = sum(states.get(f.key) == "processing" for f, _ in started)
+    running = sum(states.get(f.key) == "processing" for f in started)
     echo(f"erodem sweep: interrupted by {signal.Signals(signum).name}: stopping {running} "
          f"running run(s) at their next exchange")
     try:
-        for f in as_completed([f for f, _ in started], timeout=INTERRUPT_WAIT_S):
-            _record(f, next(t for g, t in started if g.key == f.key), 0, spec, table)
+        for f in as_completed(started, timeout=INTERRUPT_WAIT_S):
+            _record(f, futures[f.key][1], 0, spec, table)
     except Exception:  # a worker that died with the signal, or the wait ran out
         pass
 
