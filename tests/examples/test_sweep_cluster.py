@@ -123,21 +123,31 @@ def test_worker_killed_mid_run_table_complete_resume_adds_nothing(tmp_path, clus
     assert (out / "results.csv").read_bytes() == before  # resume adds nothing
 
 
-# the command line's dashboard wants port 8787; when another cluster holds it, Dask warns,
-# takes a free port, and leaves the socket that failed to bind to the garbage collector
-# (collected below, inside this test's filters)
-@pytest.mark.filterwarnings("ignore:unclosed <socket.socket:ResourceWarning")
 def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
-    import gc
+    """The command line's dashboard wants Dask's 8787. Held here (as another cluster on the
+    machine would hold it), the sweep takes a free port and says so: no Dask warning and no
+    leaked socket (CI of 2026-12-25 failed on the warning when a parallel test held 8787)."""
+    import socket
 
     from erodem.cli import main
 
     path = write_sweep(tmp_path, "replicates = 2\n")
     out = tmp_path / "out"
-    rc = main(["sweep", str(path), "-o", str(out), "--workers", "2", "--no-progress"])
+    held = socket.socket()
+    try:
+        held.bind(("", 8787))
+        held.listen()
+        ours = True
+    except OSError:  # taken already (a dashboard, a parallel test): it may be let go meanwhile
+        ours = False
+    try:
+        rc = main(["sweep", str(path), "-o", str(out), "--workers", "2", "--no-progress"])
+    finally:
+        held.close()
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "Dask dashboard: http" in text and "2 ok, 0 failed of 2 runs" in text
+    assert ours <= ("(port 8787 was taken" in text)
     rows = read_rows(out / "results.csv")
     assert sorted(r["seed"] for r in rows) == ["1", "2"] and all(r["status"] == "ok" for r in rows)
     assert list(rows[0]) == ["point", "seed", "status", "initiation_gradient",
@@ -146,4 +156,3 @@ def test_the_command_line_runs_an_ensemble(tmp_path, capsys):
     md = (out / "report.md").read_text()
     assert "over the replicates" in md and "## Grading assessment of each point" in md
     assert len(list((out / "specimens").glob("*.h5"))) == 2  # one per seed
-    gc.collect()

@@ -29,6 +29,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import threading
 import time
 from contextlib import contextmanager
@@ -42,7 +43,7 @@ from erodem.sweep.spec import SweepSpec
 
 #: retries of a task that raised before it is recorded as failed
 DEFAULT_RETRIES = 2
-#: dashboard of the local cluster (``:0``: any free port)
+#: dashboard of the local cluster (Dask's port; a free one when another cluster holds it)
 DEFAULT_DASHBOARD_ADDRESS = ":8787"
 #: seconds to wait for a scheduler given by address
 SCHEDULER_CONNECT_TIMEOUT_S = 30
@@ -379,10 +380,34 @@ def _dashboard_options(address: str | None) -> dict:
     serves HTTP (health, metrics) even without a dashboard, by default on 8787, so "none"
     is no dashboard on a free port. Not 8787: a second cluster (another sweep, a parallel
     test) would find it taken, warn, and leak the socket that failed to bind (tornado's
-    ``bind_sockets``; under the suite's ``error`` filter a later test failed, 2026-12-25)."""
+    ``bind_sockets``; under the suite's ``error`` filter a later test failed, 2026-12-25).
+    A named port that is taken is replaced by a free one for the same reason (the sweep's
+    dashboard line says so)."""
     if address is None:
         return {"dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
+    host, port = _host_port(address)
+    if port and not _port_free(host, port):  # taken: a free port, without Dask's warning and leak
+        return {"dashboard_address": f"{host}:0"}
     return {"dashboard_address": address}
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    """(host, port) of a dashboard address such as ``:8787`` or ``localhost:8787`` (port 0
+    when none is named: any free one)."""
+    host, _, port = address.rpartition(":")
+    return host, int(port) if port.isdigit() else 0
+
+
+def _port_free(host: str, port: int) -> bool:
+    """Whether a TCP server could bind ``host:port`` now (the check Dask's server makes,
+    SO_REUSEADDR as tornado sets it)."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
 
 
 def _execute(spec, out, pending, table, already, *, workers, scheduler, client, retries,
@@ -412,8 +437,12 @@ def _execute(spec, out, pending, table, already, *, workers, scheduler, client, 
              f"{n_workers} worker(s)" + ("" if n_workers else
                                         " (the tasks wait until `dask worker` connects one)"))
         hint = ""
-        if dashboard and scheduler is None and client is None and importlib.util.find_spec("bokeh") is None:
-            hint = " (its plots need `pip install bokeh>=3.1`)"
+        if dashboard and scheduler is None and client is None:
+            wanted = _host_port(dashboard_address)[1] if dashboard_address else 0
+            if wanted and f":{wanted}/" not in dashboard:
+                hint = f" (port {wanted} was taken: another cluster on this machine?)"
+            if importlib.util.find_spec("bokeh") is None:
+                hint += " (its plots need `pip install bokeh>=3.1`)"
         echo(f"erodem sweep: Dask dashboard: {dashboard or 'not available'}{hint}")
         packs, futures, times = {}, {}, []
         bar = tqdm(total=len(spec.tasks), initial=already, unit="run", desc="sweep",
