@@ -34,6 +34,15 @@ def run_schedule(run_dir: Path) -> GradientSchedule:
     return schedule
 
 
+#: the folder of a run's kept step checkpoints
+STEPS_FOLDER = "steps"
+
+
+def step_checkpoint_name(schedule: GradientSchedule, k: int) -> str:
+    """The name of step k's kept checkpoint: ``step-<k>-i<gradient>.checkpoint.h5``."""
+    return f"step-{k}-i{schedule.step_value(k)!r}.checkpoint.h5"
+
+
 def keep_once(run_dir: Path, schedule: GradientSchedule) -> Path | None:
     """Copy the run's checkpoint if it lies in a step not yet kept; returns the copy."""
     import h5py
@@ -46,7 +55,7 @@ def keep_once(run_dir: Path, schedule: GradientSchedule) -> Path | None:
     k = schedule.step_index(t)
     if k < 0:
         return None
-    out = run_dir / "steps" / f"step-{k}-i{schedule.step_value(k)!r}.checkpoint.h5"
+    out = run_dir / STEPS_FOLDER / step_checkpoint_name(schedule, k)
     if out.exists():
         return None
     out.parent.mkdir(exist_ok=True)

@@ -44,6 +44,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import keep_step_checkpoints as step_checkpoints
 import seed_reproduction as seed_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -128,9 +129,21 @@ SCALED_NAMES = {"experiment-x10": "the seed's ramp x 10: i = 1, 2, ... 0.1 s eac
 EXPERIMENT_FAILURE_GRADIENT = 0.38
 SEED_MODEL_GRADIENT = 4.0
 SEED_GRADIENT_FACTOR = 10.0
+#: part (d), the hold at the failure: once the experiment has failed at i_f (its summary's
+#: skeleton-deformation gradient), its ramp with the steps from the one below i_f on held
+#: HELD_PERIOD_S each (loading.gradient.hold_from), started from the experiment's checkpoint
+#: at that step's start (kept by benchmarks/keep_step_checkpoints.py): does the element fail a
+#: step earlier when held longer? The cheap half of experiment-hold2, which holds every step
+#: from the rest on (twice the experiment's cost); this one shares the experiment's run up to
+#: the step below its failure and costs ~2-3 of its steps
+EXPERIMENT_HELD = "experiment-held"
+HELD_PERIOD_S = 0.2
+#: the experiment's last step checkpoints a saved state keeps (the held variant starts from the
+#: one below the failure's step, and the experiment stops one step past its failure)
+KEPT_STEP_CHECKPOINTS = 3
 #: every variant, in the order a plain call runs them
 VARIANTS = (list(PERIODIC) + list(PROTOTYPE) + list(SCALING) + list(EXPERIMENT) + list(EXPERIMENT_SCALED)
-            + list(EXPERIMENT_STILL))
+            + list(EXPERIMENT_STILL) + [EXPERIMENT_HELD])
 FIGURES = ROOT / "docs" / "figures" / "soil-element"
 #: what the report keeps of a run whose folder it has (its specimen line and its section),
 #: committed, so a report written in a checkout without the finished run's folder (runs/ is
@@ -215,8 +228,77 @@ def write_scenarios(duration: float) -> dict[str, Path]:
     return paths
 
 
+def held_loading(experiment_dir: Path) -> tuple[dict, int] | None:
+    """The held variant's [loading] and the index of its first held step (the step below the
+    experiment's failure), once the run in ``experiment_dir`` has finished with its skeleton's
+    gradient resolved; None before, or where it failed in its first step (no step below it)."""
+    import tomllib
+
+    from erodem.config.scenario import longer_hold_step
+    from erodem.schedules import GradientSchedule
+
+    summary = experiment_dir / "summary.json"
+    if not summary.exists():
+        return None
+    done = json.loads(summary.read_text())
+    failure = done.get("skeleton_deformation") or {}
+    if done.get("status") != "completed" or failure.get("status") != "resolved":
+        return None
+    loading = tomllib.loads(EXPERIMENT["experiment"].read_text())["loading"]
+    ramp = loading["gradient"]
+    k_f = longer_hold_step(ramp["start"], ramp["step"], failure["gradient"])
+    if not k_f:  # None (not a step of this ramp) or 0 (the first step: none below it)
+        return None
+    k = k_f - 1
+    hold_from = GradientSchedule.from_config(load_experiment_scenario().loading.gradient).step_value(k)
+    steps = round((loading["duration"] - ramp["rest"]) / ramp["period"])
+    duration = ramp["rest"] + k * ramp["period"] + (steps - k) * HELD_PERIOD_S
+    held = dict(loading, gradient=dict(ramp, hold_from=hold_from, hold_period=HELD_PERIOD_S),
+                duration=round(duration, 9))
+    return held, k
+
+
+def load_experiment_scenario():
+    """The experiment's scenario (examples/experiment-element.toml), validated."""
+    from erodem.config.scenario import load_scenario
+
+    return load_scenario(EXPERIMENT["experiment"])
+
+
+def run_held() -> dict | None:
+    """Write (once) and run, or resume, the held variant (:data:`EXPERIMENT_HELD`); None while
+    the experiment has not failed, or when the run stopped."""
+    import tomllib
+
+    from erodem.config.toml import dumps
+    from erodem.schedules import GradientSchedule
+
+    path = SCENARIOS / f"{EXPERIMENT_HELD}.toml"
+    if not path.exists():
+        held = held_loading(RUNS / "experiment")
+        if held is None:
+            print(f"{EXPERIMENT_HELD}: waits for the experiment's failure (a finished run, its skeleton's "
+                  f"gradient resolved above the first step)", flush=True)
+            return None
+        loading, k = held
+        doc = tomllib.loads(EXPERIMENT["experiment"].read_text())
+        doc["name"] = (doc["name"].split(", physical ramp")[0] + f", the physical ramp held "
+                       f"{HELD_PERIOD_S:g} s a step from i = {loading['gradient']['hold_from']:g} on")
+        doc["loading"] = loading
+        path.write_text("# issue 23 (d): written by benchmarks/soil_element.py; run it there. The experiment's\n"
+                        "# ramp, the steps from the one below its failure on held longer.\n" + dumps(doc))
+    from erodem.config.scenario import load_scenario, longer_hold_step
+
+    ramp = load_scenario(path).loading.gradient
+    k = longer_hold_step(ramp.start, ramp.step, ramp.hold_from)  # its first held step
+    kept = (RUNS / "experiment" / step_checkpoints.STEPS_FOLDER
+            / step_checkpoints.step_checkpoint_name(GradientSchedule.from_config(ramp), k))
+    return run_variant(EXPERIMENT_HELD, path, "experiment", pack=False, from_checkpoint=kept)
+
+
 def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None, *,
-                pack: bool = True, from_rest: str | None = None) -> dict | None:
+                pack: bool = True, from_rest: str | None = None,
+                from_checkpoint: Path | None = None) -> dict | None:
     """Pack (once, under ``specimen_key``, default the variant's name) and run, or resume,
     one variant; its summary, or None if it stopped. With ``pack=False`` a variant whose
     specimen is not packed yet waits for it (another variant packs it). With ``from_rest``
@@ -248,6 +330,18 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
             print(f"{name}: packing stopped: {err}", flush=True)
             return None
         print(f"{name}: packed in {time.perf_counter() - t0:.0f} s", flush=True)
+    if from_checkpoint is not None and not (run_dir / "checkpoint.h5").exists():
+        from erodem.simulation.branch import branch_from_checkpoint
+
+        source = from_checkpoint.parent.parent  # the run folder of its steps/ folder
+        if not from_checkpoint.exists():
+            print(f"{name}: cannot start: {source.name} kept no checkpoint {from_checkpoint.name} "
+                  f"(benchmarks/keep_step_checkpoints.py keeps one a step while it runs)", flush=True)
+            return None
+        if not (source / "specimen.h5").exists():  # a restored folder: its copy is the packed one
+            shutil.copyfile(packed / "specimen.h5", source / "specimen.h5")
+        t = branch_from_checkpoint(scenario, source, from_checkpoint, run_dir)
+        print(f"{name}: starts from {source.name}'s {from_checkpoint.name} (t = {t:g} s)", flush=True)
     if from_rest is not None and not (run_dir / "checkpoint.h5").exists():
         from erodem.simulation.branch import branch_from_rest
         from erodem.simulation.driver import REST_CHECKPOINT_FILE
@@ -280,7 +374,17 @@ def save_state() -> list[Path]:
     kept before (a finished packing's checkpoint is not kept again); returns the copies. What
     runs/ lacks is restored first, so a new checkout keeps its state."""
     restore_state()
+    # the step checkpoints kept before are reused as they are (the same bytes: the history
+    # holds each once); the rest of the state is written again
+    before = {}
+    held_over = STATE.parent / (STATE.name + ".steps")
+    shutil.rmtree(held_over, ignore_errors=True)
     if STATE.exists():
+        for src in STATE.rglob(f"{step_checkpoints.STEPS_FOLDER}/*.checkpoint.h5"):
+            dst = held_over / src.relative_to(STATE)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            src.rename(dst)
+            before[src.relative_to(STATE)] = dst
         shutil.rmtree(STATE)
     kept = []
     def finished(folder: Path) -> bool:
@@ -288,9 +392,26 @@ def save_state() -> list[Path]:
         return summary.exists() and json.loads(summary.read_text()).get("status") == "completed"
 
     # a finished run whose rest another variant has yet to start from keeps what that start
-    # needs (branch_from_rest), and its summary, so that it still reads as finished
-    waiting = [n for n in EXPERIMENT_BRANCHES if not finished(RUNS / n) and not (RUNS / n / "checkpoint.h5").exists()]
-    for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir()):
+    # needs (branch_from_rest), and its summary, so that it still reads as finished; the held
+    # variant, until it starts, the experiment's last step checkpoints (branch_from_checkpoint)
+    def waits(name: str) -> bool:
+        return not finished(RUNS / name) and not (RUNS / name / "checkpoint.h5").exists()
+
+    waiting = [n for n in list(EXPERIMENT_BRANCHES) + [EXPERIMENT_HELD] if waits(n)]
+    steps_dir = RUNS / "experiment" / step_checkpoints.STEPS_FOLDER
+    if waits(EXPERIMENT_HELD) and steps_dir.is_dir():
+        by_step = sorted(steps_dir.glob("step-*.checkpoint.h5"), key=lambda p: int(p.name.split("-")[1]))
+        for src in by_step[-KEPT_STEP_CHECKPOINTS:]:
+            rel = src.relative_to(RUNS)
+            dst = STATE / rel
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            if rel in before:
+                before.pop(rel).rename(dst)
+            else:
+                _deflated_copy(src, dst)
+            kept.append(dst)
+    shutil.rmtree(held_over, ignore_errors=True)  # the ones no longer kept
+    for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir() and p != steps_dir):
         files = STATE_FILES
         if folder == RUNS / "experiment" and finished(folder) and waiting and (folder / "rest.checkpoint.h5").exists():
             files = REST_SOURCE_FILES
@@ -306,15 +427,20 @@ def save_state() -> list[Path]:
             if src.exists():
                 dst = STATE / src.relative_to(RUNS)
                 dst.parent.mkdir(parents=True, exist_ok=True)
-                if name.endswith("checkpoint.h5"):  # state files: kept deflated (about half the size)
-                    from erodem.io.statefile import read_state_file, write_state_file
-
-                    attrs, parts = read_state_file(src)
-                    write_state_file(dst, parts, attrs, compress=True)
+                if name.endswith("checkpoint.h5"):
+                    _deflated_copy(src, dst)
                 else:
                     shutil.copyfile(src, dst)
                 kept.append(dst)
     return kept
+
+
+def _deflated_copy(src: Path, dst: Path) -> None:
+    """Copy a state file (a checkpoint), deflated: about half the size."""
+    from erodem.io.statefile import read_state_file, write_state_file
+
+    attrs, parts = read_state_file(src)
+    write_state_file(dst, parts, attrs, compress=True)
 
 
 def restore_state() -> None:
@@ -960,6 +1086,8 @@ def main(argv=None) -> int:
         for name in args.only or VARIANTS:
             if name in EXPERIMENT_BRANCHES:
                 run_variant(name, paths[name], "experiment", pack=False, from_rest="experiment")
+            elif name == EXPERIMENT_HELD:
+                run_held()
             else:
                 run_variant(name, paths[name], SCALING_SPECIMEN if name in SCALING else None)
     if args.extract:

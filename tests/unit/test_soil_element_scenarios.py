@@ -197,3 +197,97 @@ def test_the_gradients_own_fines_velocity_is_the_experiment_less_its_still_run_a
     assert only["time_s"] == 0.45 and only["gradient"] == 0.2
     assert only["all"] == pytest.approx(0.25, abs=1e-12)
     assert only["bands"] == pytest.approx([0.5] * len(bands), abs=1e-12)
+
+
+def _finished_experiment(folder: Path, failure: float | None, status: str = "completed") -> None:
+    """A stand-in of the experiment's run folder: its summary, failed at ``failure``."""
+    import json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    deformation = ({"status": "resolved", "gradient": failure} if failure is not None
+                   else {"status": "not_reached", "gradient": None})
+    (folder / "summary.json").write_text(json.dumps({"status": status, "skeleton_deformation": deformation}))
+
+
+def test_the_held_variant_holds_the_experiments_ramp_from_the_step_below_its_failure(tmp_path):
+    """Failed at i = 0.9: the held variant is the experiment's ramp with the steps from i = 0.8
+    on held 0.2 s each, to the same last gradient, and it may start from the experiment's
+    checkpoint at the start of i = 0.8 (t = 1.0 s): the same scenario but for its ramp, the
+    same gradients before that time."""
+    from erodem.config.scenario import parse_scenario_text
+    from erodem.config.toml import dumps
+    from erodem.schedules import GradientSchedule
+    from erodem.simulation.branch import ramp_only_differences
+
+    _finished_experiment(tmp_path, 0.9)
+    loading, k = soil_element.held_loading(tmp_path)
+    assert k == 7
+    doc = _doc(soil_element.EXPERIMENT["experiment"])
+    base_loading = doc["loading"]
+    doc["loading"] = loading
+    assert _differing(_doc(soil_element.EXPERIMENT["experiment"]), doc) == {
+        "loading.gradient.hold_from", "loading.gradient.hold_period", "loading.duration"}
+    held = parse_scenario_text(dumps(doc))  # valid
+    assert held.loading.gradient.hold_from == 0.8 and held.loading.gradient.hold_period == soil_element.HELD_PERIOD_S
+    ran = GradientSchedule.from_config(load_scenario(soil_element.EXPERIMENT["experiment"]).loading.gradient)
+    schedule = GradientSchedule.from_config(held.loading.gradient)
+    t_kept = ran.step_start(k)
+    assert t_kept == pytest.approx(1.0)
+    assert ran.same_history(schedule, t_kept) is None
+    assert schedule.step_start(k + 1) - schedule.step_start(k) == pytest.approx(soil_element.HELD_PERIOD_S)
+    # to the experiment's last gradient: its 13 steps, the last 6 held twice as long
+    last = round((base_loading["duration"] - base_loading["gradient"]["rest"]) / base_loading["gradient"]["period"]) - 1
+    assert schedule(held.loading.duration - 1e-9) == pytest.approx(ran(base_loading["duration"] - 1e-9))
+    assert held.loading.duration == pytest.approx(schedule.step_start(last) + soil_element.HELD_PERIOD_S)
+    assert ramp_only_differences(load_scenario(soil_element.EXPERIMENT["experiment"]).to_toml(), held.to_toml()) == []
+    # the checkpoint it starts from, as the watcher names it
+    import keep_step_checkpoints
+
+    assert keep_step_checkpoints.step_checkpoint_name(ran, k) == "step-7-i0.8.checkpoint.h5"
+
+
+@pytest.mark.parametrize("failure, status", [(None, "completed"), (0.9, "interrupted"), (0.1, "completed")])
+def test_the_held_variant_waits_for_a_failure_above_the_first_step(tmp_path, failure, status):
+    assert soil_element.held_loading(tmp_path) is None  # no summary yet
+    _finished_experiment(tmp_path, failure, status)
+    assert soil_element.held_loading(tmp_path) is None
+
+
+def _state_file(path: Path, value: float) -> None:
+    from erodem.io.statefile import write_state_file
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_state_file(path, {"grains": {"x": np.full(2000, value)}}, {"time [s]": value})
+
+
+def test_a_saved_state_keeps_the_experiments_last_step_checkpoints_once_each(tmp_path, monkeypatch):
+    """While the held variant has not started, the state keeps the experiment's last
+    KEPT_STEP_CHECKPOINTS step checkpoints; one kept already is not written again (the same
+    bytes, so the history holds it once), and one that fell out is dropped."""
+    runs, state = tmp_path / "runs", tmp_path / "state"
+    monkeypatch.setattr(soil_element, "RUNS", runs)
+    monkeypatch.setattr(soil_element, "STATE", state)
+    steps = runs / "experiment" / "steps"
+    _state_file(runs / "experiment" / "checkpoint.h5", 0.5)
+    for k in range(4):
+        _state_file(steps / f"step-{k + 5}-i0.{k + 6}.checkpoint.h5", 0.8 + 0.1 * k)
+    soil_element.save_state()
+    kept = state / "experiment" / "steps"
+    assert sorted(p.name for p in kept.iterdir()) == ["step-6-i0.7.checkpoint.h5", "step-7-i0.8.checkpoint.h5",
+                                                      "step-8-i0.9.checkpoint.h5"]
+    first = {p.name: p.read_bytes() for p in kept.iterdir()}
+    assert (state / "experiment" / "checkpoint.h5").exists()
+    _state_file(steps / "step-9-i1.0.checkpoint.h5", 1.2)
+    soil_element.save_state()
+    assert sorted(p.name for p in kept.iterdir()) == ["step-7-i0.8.checkpoint.h5", "step-8-i0.9.checkpoint.h5",
+                                                      "step-9-i1.0.checkpoint.h5"]
+    for name in ("step-7-i0.8.checkpoint.h5", "step-8-i0.9.checkpoint.h5"):
+        assert (kept / name).read_bytes() == first[name]
+    assert not (tmp_path / "state.steps").exists()
+    # and they come back to a new checkout's runs/
+    import shutil
+
+    shutil.rmtree(runs)
+    soil_element.restore_state()
+    assert sorted(p.name for p in steps.iterdir()) == ["step-7-i0.8.checkpoint.h5", "step-8-i0.9.checkpoint.h5",
+                                                       "step-9-i1.0.checkpoint.h5"]
