@@ -182,6 +182,56 @@ def _clear_grain(g, cell_index, weight, count, grid_fraction):
     grid_fraction[g] = 0.0
 
 
+@njit(inline="always", cache=True)
+def _block_nodes(lo, h, i0, n, clip_lo, clip_hi):
+    """The n + 1 cell-boundary planes [m] of the block of n cells from cell ``i0`` on (the
+    grid starts at ``lo``, cells ``h`` wide), its two ends clipped to ``clip_lo`` and
+    ``clip_hi`` (the ball and the grid)."""
+    nodes = np.empty(n + 1)
+    for a in range(n + 1):
+        nodes[a] = lo + (i0 + a) * h
+    nodes[0] = clip_lo
+    nodes[n] = clip_hi
+    return nodes
+
+
+@njit(inline="always", cache=True)
+def _finish_grain(g, m, total, fraction, cell_index, weight, count, grid_fraction):
+    """Close grain ``g``'s ``m`` entries: its weights divided by their ``total``, its count and
+    ``grid_fraction[g] = fraction``. A grain with no weight (``m == 0`` or ``total <= 0``: no
+    volume in an active cell below the top) gets no cells; returns False for it."""
+    if m == 0 or total <= 0.0:
+        for q in range(m):
+            cell_index[g, q] = -1
+            weight[g, q] = 0.0
+        return False
+    for q in range(m):
+        weight[g, q] /= total
+    count[g] = m
+    grid_fraction[g] = fraction
+    return True
+
+
+@njit(inline="always", cache=True)
+def _periodic_block(x, y, z, r, x0, y0, z0, h, nz, width, depth):
+    """The ball's block on the periodic grid: the centre wrapped into the cell (``x``, ``y``
+    returned wrapped), its extent clipped only in z, and the cell index ranges in unwrapped
+    index space. Returns ``(x, y, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1)``;
+    the caller has checked that the centre is above the bottom and the ball below the top."""
+    zl = max(z - r, z0)
+    zh = min(z + r, z0 + nz * h)
+    x = _wrap_into(x, x0, width)
+    y = _wrap_into(y, y0, depth)
+    xl, xh, yl, yh = x - r, x + r, y - r, y + r
+    ia0 = int(math.floor((xl - x0) / h))
+    ia1 = int(math.floor((xh - x0) / h))
+    ib0 = int(math.floor((yl - y0) / h))
+    ib1 = int(math.floor((yh - y0) / h))
+    ic0 = int(math.floor((zl - z0) / h))
+    ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
+    return x, y, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1
+
+
 @njit(cache=True, parallel=True)
 def _polyhedron_weights(
     pos, radius, x0, y0, z0, h, nx, ny, nz, active, cell_index, weight, count, grid_fraction
@@ -235,16 +285,8 @@ def _polyhedron_weights(
         if overflow:
             n_overflow += 1
             continue
-        if m == 0 or total <= 0.0:
+        if not _finish_grain(g, m, total, lz / (zh_cube - zl), cell_index, weight, count, grid_fraction):
             n_outside += 1
-            for q in range(m):
-                cell_index[g, q] = -1
-                weight[g, q] = 0.0
-            continue
-        for q in range(m):
-            weight[g, q] /= total
-        count[g] = m
-        grid_fraction[g] = lz / (zh_cube - zl)
     return n_below, n_outside, n_overflow
 
 
@@ -351,35 +393,11 @@ def _sphere_weights(
             grid_fraction[g] = grid_fraction_g
             continue
         # cell-boundary planes across the ball (ends clipped to the ball and the grid)
-        x_nodes = np.empty(na + 1)
-        y_nodes = np.empty(nb + 1)
-        z_nodes = np.empty(nc + 1)
-        for a in range(na + 1):
-            x_nodes[a] = x0 + (ia0 + a) * h
-        for b in range(nb + 1):
-            y_nodes[b] = y0 + (ib0 + b) * h
-        for c in range(nc + 1):
-            z_nodes[c] = z0 + (ic0 + c) * h
-        x_nodes[0] = xl
-        x_nodes[na] = xh
-        y_nodes[0] = yl
-        y_nodes[nb] = yh
-        z_nodes[0] = zl
-        z_nodes[nc] = zh
-        cum = np.empty((na + 1, nb + 1, nc + 1))
-        for a in range(na + 1):
-            for b in range(nb + 1):
-                for c in range(nc + 1):
-                    cum[a, b, c] = cumulative_volume(x_nodes[a] - x, y_nodes[b] - y, z_nodes[c] - z, r)
+        x_nodes = _block_nodes(x0, h, ia0, na, xl, xh)
+        y_nodes = _block_nodes(y0, h, ib0, nb, yl, yh)
+        z_nodes = _block_nodes(z0, h, ic0, nc, zl, zh)
         vol = np.empty((na, nb, nc))
-        for a in range(na):
-            for b in range(nb):
-                for c in range(nc):
-                    vol[a, b, c] = (
-                        cum[a + 1, b + 1, c + 1] - cum[a, b + 1, c + 1] - cum[a + 1, b, c + 1]
-                        - cum[a + 1, b + 1, c] + cum[a, b, c + 1] + cum[a, b + 1, c]
-                        + cum[a + 1, b, c] - cum[a, b, c]
-                    )  # fmt: skip
+        _ball_block_volumes(x, y, z, r, x_nodes, y_nodes, z_nodes, vol)
         # the part of a ball that crosses the container wall lies outside every cell's
         # water volume: sub-sample it away where it is not negligible
         dxy = math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy))
@@ -408,16 +426,8 @@ def _sphere_weights(
                     weight[g, m] = v
                     total += v
                     m += 1
-        if m == 0 or total <= 0.0:
+        if not _finish_grain(g, m, total, grid_fraction_g, cell_index, weight, count, grid_fraction):
             n_outside += 1
-            for q in range(m):
-                cell_index[g, q] = -1
-                weight[g, q] = 0.0
-            continue
-        for q in range(m):
-            weight[g, q] /= total
-        count[g] = m
-        grid_fraction[g] = grid_fraction_g
     return n_below, n_outside, n_overflow
 
 
@@ -511,19 +521,10 @@ def _sphere_weights_periodic(
         if z < z0:
             n_below += 1
             continue
-        zl = max(z - r, z0)
-        zh = min(z + r, z_top)
-        if zl >= z_top:
+        if max(z - r, z0) >= z_top:
             continue  # wholly above the top: being removed
-        x = _wrap_into(pos[g, 0], x0, width)
-        y = _wrap_into(pos[g, 1], y0, depth)
-        xl, xh, yl, yh = x - r, x + r, y - r, y + r
-        ia0 = int(math.floor((xl - x0) / h))
-        ia1 = int(math.floor((xh - x0) / h))
-        ib0 = int(math.floor((yl - y0) / h))
-        ib1 = int(math.floor((yh - y0) / h))
-        ic0 = int(math.floor((zl - z0) / h))
-        ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
+        x, y, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1 = _periodic_block(
+            pos[g, 0], pos[g, 1], z, r, x0, y0, z0, h, nz, width, depth)
         above_bottom = cap_volume(z0 - z, r)
         grid_fraction_g = 1.0 - cap_volume(z_top - z, r) / above_bottom
         na = ia1 - ia0 + 1
@@ -533,21 +534,9 @@ def _sphere_weights_periodic(
             n_overflow += 1
             continue
         merge = na > nx or nb > ny
-        x_nodes = np.empty(na + 1)
-        y_nodes = np.empty(nb + 1)
-        z_nodes = np.empty(nc + 1)
-        for a in range(na + 1):
-            x_nodes[a] = x0 + (ia0 + a) * h
-        for b in range(nb + 1):
-            y_nodes[b] = y0 + (ib0 + b) * h
-        for c in range(nc + 1):
-            z_nodes[c] = z0 + (ic0 + c) * h
-        x_nodes[0] = xl
-        x_nodes[na] = xh
-        y_nodes[0] = yl
-        y_nodes[nb] = yh
-        z_nodes[0] = zl
-        z_nodes[nc] = zh
+        x_nodes = _block_nodes(x0, h, ia0, na, xl, xh)
+        y_nodes = _block_nodes(y0, h, ib0, nb, yl, yh)
+        z_nodes = _block_nodes(z0, h, ic0, nc, zl, zh)
         vol = np.empty((na, nb, nc))
         _ball_block_volumes(x, y, z, r, x_nodes, y_nodes, z_nodes, vol)
         m = 0
@@ -562,15 +551,8 @@ def _sphere_weights_periodic(
                         continue
                     m = _add_cell(g, (i * ny + j) * nz + ic0 + c, v, m, merge, cell_index, weight)
                     total += v
-        if m == 0 or total <= 0.0:  # no volume below the top (round-off at the outlet)
-            for q in range(m):
-                cell_index[g, q] = -1
-                weight[g, q] = 0.0
-            continue
-        for q in range(m):
-            weight[g, q] /= total
-        count[g] = m
-        grid_fraction[g] = grid_fraction_g
+        # none where no volume lies below the top (round-off at the outlet)
+        _finish_grain(g, m, total, grid_fraction_g, cell_index, weight, count, grid_fraction)
     return n_below, 0, n_overflow
 
 
@@ -592,19 +574,10 @@ def _polyhedron_weights_periodic(
         if z < z0:
             n_below += 1
             continue
-        zl = max(z - r, z0)
-        zh = min(z + r, z_top)
-        if zl >= z_top:
+        if max(z - r, z0) >= z_top:
             continue
-        x = _wrap_into(pos[g, 0], x0, width)
-        y = _wrap_into(pos[g, 1], y0, depth)
-        xl, xh, yl, yh = x - r, x + r, y - r, y + r
-        ia0 = int(math.floor((xl - x0) / h))
-        ia1 = int(math.floor((xh - x0) / h))
-        ib0 = int(math.floor((yl - y0) / h))
-        ib1 = int(math.floor((yh - y0) / h))
-        ic0 = int(math.floor((zl - z0) / h))
-        ic1 = min(nz - 1, int(math.floor((zh - z0) / h)))
+        x, y, xl, xh, yl, yh, zl, zh, ia0, ia1, ib0, ib1, ic0, ic1 = _periodic_block(
+            pos[g, 0], pos[g, 1], z, r, x0, y0, z0, h, nz, width, depth)
         merge = ia1 - ia0 + 1 > nx or ib1 - ib0 + 1 > ny
         lx = xh - xl
         ly = yh - yl
@@ -632,16 +605,11 @@ def _polyhedron_weights_periodic(
                     w = wx * wy * wz
                     m = _add_cell(g, (i * ny + j) * nz + c, w, m, merge, cell_index, weight)
                     total += w
-        if overflow or m == 0 or total <= 0.0:
-            n_overflow += overflow
-            for q in range(m):
-                cell_index[g, q] = -1
-                weight[g, q] = 0.0
+        if overflow:
+            n_overflow += 1
+            _finish_grain(g, m, 0.0, 0.0, cell_index, weight, count, grid_fraction)  # no cells
             continue
-        for q in range(m):
-            weight[g, q] /= total
-        count[g] = m
-        grid_fraction[g] = lz / (z + r - zl)
+        _finish_grain(g, m, total, lz / (z + r - zl), cell_index, weight, count, grid_fraction)
     return n_below, 0, n_overflow
 
 
