@@ -319,8 +319,6 @@ EXTRACTS = ROOT / "tests" / "data" / "seed-reproduction"
 def write_extracts() -> list[Path]:
     """The classifier's columns of each finished run, to 4 significant digits, for
     tests/verification/test_seed_reproduction_readings.py (the runs themselves are not kept)."""
-    import csv
-
     import numpy as np
 
     from erodem.io.outputs import read_series
@@ -335,14 +333,23 @@ def write_extracts() -> list[Path]:
         s = {k: np.asarray(v, float) for k, v in read_series(run_dir / "timeseries.csv").items()}
         if "skeleton_porosity_mean" not in s:
             s["skeleton_porosity_mean"] = skeleton_porosity_from_snapshots(run_dir, s["time"])
-        path = EXTRACTS / f"{name}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(EXTRACT_COLUMNS)
-            for i in range(len(s["time"])):
-                w.writerow(["" if not np.isfinite(s[c][i]) else f"{s[c][i]:.4g}" for c in EXTRACT_COLUMNS])
-        out.append(path)
+        out.append(write_extract(EXTRACTS / f"{name}.csv", s, EXTRACT_COLUMNS))
     return out
+
+
+def write_extract(path: Path, series: dict, columns) -> Path:
+    """Write ``columns`` of ``series`` (name -> array, one row a time) to the CSV ``path``, to
+    4 significant digits, a non-finite value as an empty field; returns ``path``."""
+    import csv
+
+    import numpy as np
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for i in range(len(series["time"])):
+            w.writerow(["" if not np.isfinite(series[c][i]) else f"{series[c][i]:.4g}" for c in columns])
+    return path
 
 
 FIGURES = ROOT / "docs" / "figures" / "seed-reproduction"

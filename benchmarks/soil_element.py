@@ -514,11 +514,6 @@ EXTRACT_COLUMNS = seed_study.EXTRACT_COLUMNS + ("porosity_region_1", "porosity_r
 def write_extracts() -> list[Path]:
     """The columns of :data:`EXTRACT_COLUMNS` of each finished run (4 significant digits) to
     tests/data/soil-element/, for test_soil_element_readings.py."""
-    import csv
-
-    import numpy as np
-
-
     EXTRACTS.mkdir(parents=True, exist_ok=True)
     out = []
     for name in VARIANTS + [EXPERIMENT_NOREST]:
@@ -532,13 +527,7 @@ def write_extracts() -> list[Path]:
         if name == EXPERIMENT_NOREST:  # its first step, the record of the rain
             keep = s["gradient"] == s["gradient"][0]
             s = {k: v[keep] for k, v in s.items()}
-        path = EXTRACTS / f"{name}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(EXTRACT_COLUMNS)
-            for i in range(len(s["time"])):
-                w.writerow(["" if not np.isfinite(s[c][i]) else f"{s[c][i]:.4g}" for c in EXTRACT_COLUMNS])
-        out.append(path)
+        out.append(seed_study.write_extract(EXTRACTS / f"{name}.csv", s, EXTRACT_COLUMNS))
     return out
 
 
