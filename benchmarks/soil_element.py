@@ -250,19 +250,14 @@ def held_loading(experiment_dir: Path) -> tuple[dict, int] | None:
     if not k_f:  # None (not a step of this ramp) or 0 (the first step: none below it)
         return None
     k = k_f - 1
-    hold_from = GradientSchedule.from_config(load_experiment_scenario().loading.gradient).step_value(k)
+    from erodem.config.scenario import load_scenario
+
+    hold_from = GradientSchedule.from_config(load_scenario(EXPERIMENT["experiment"]).loading.gradient).step_value(k)
     steps = round((loading["duration"] - ramp["rest"]) / ramp["period"])
     duration = ramp["rest"] + k * ramp["period"] + (steps - k) * HELD_PERIOD_S
     held = dict(loading, gradient=dict(ramp, hold_from=hold_from, hold_period=HELD_PERIOD_S),
                 duration=round(duration, 9))
     return held, k
-
-
-def load_experiment_scenario():
-    """The experiment's scenario (examples/experiment-element.toml), validated."""
-    from erodem.config.scenario import load_scenario
-
-    return load_scenario(EXPERIMENT["experiment"])
 
 
 def run_held() -> dict | None:
@@ -280,7 +275,7 @@ def run_held() -> dict | None:
             print(f"{EXPERIMENT_HELD}: waits for the experiment's failure (a finished run, its skeleton's "
                   f"gradient resolved above the first step)", flush=True)
             return None
-        loading, k = held
+        loading = held[0]
         doc = tomllib.loads(EXPERIMENT["experiment"].read_text())
         doc["name"] = (doc["name"].split(", physical ramp")[0] + f", the physical ramp held "
                        f"{HELD_PERIOD_S:g} s a step from i = {loading['gradient']['hold_from']:g} on")
@@ -374,19 +369,7 @@ def save_state() -> list[Path]:
     kept before (a finished packing's checkpoint is not kept again); returns the copies. What
     runs/ lacks is restored first, so a new checkout keeps its state."""
     restore_state()
-    # the step checkpoints kept before are reused as they are (the same bytes: the history
-    # holds each once); the rest of the state is written again
-    before = {}
-    held_over = STATE.parent / (STATE.name + ".steps")
-    shutil.rmtree(held_over, ignore_errors=True)
-    if STATE.exists():
-        for src in STATE.rglob(f"{step_checkpoints.STEPS_FOLDER}/*.checkpoint.h5"):
-            dst = held_over / src.relative_to(STATE)
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            src.rename(dst)
-            before[src.relative_to(STATE)] = dst
-        shutil.rmtree(STATE)
-    kept = []
+
     def finished(folder: Path) -> bool:
         summary = folder / "summary.json"
         return summary.exists() and json.loads(summary.read_text()).get("status") == "completed"
@@ -399,18 +382,27 @@ def save_state() -> list[Path]:
 
     waiting = [n for n in list(EXPERIMENT_BRANCHES) + [EXPERIMENT_HELD] if waits(n)]
     steps_dir = RUNS / "experiment" / step_checkpoints.STEPS_FOLDER
+    steps = []
     if waits(EXPERIMENT_HELD) and steps_dir.is_dir():
-        by_step = sorted(steps_dir.glob("step-*.checkpoint.h5"), key=lambda p: int(p.name.split("-")[1]))
-        for src in by_step[-KEPT_STEP_CHECKPOINTS:]:
-            rel = src.relative_to(RUNS)
-            dst = STATE / rel
+        steps = sorted(steps_dir.glob("step-*.checkpoint.h5"),
+                       key=lambda p: int(p.name.split("-")[1]))[-KEPT_STEP_CHECKPOINTS:]
+    # the state is written again, but for the step checkpoints it kept already: those stay as
+    # they are (the same bytes, so the history holds each once)
+    reused = {STATE / p.relative_to(RUNS) for p in steps}
+    if STATE.exists():
+        for p in sorted(STATE.rglob("*"), reverse=True):  # a folder's files before the folder
+            if p.is_dir():
+                if not any(p.iterdir()):
+                    p.rmdir()
+            elif p not in reused:
+                p.unlink()
+    kept = []
+    for src in steps:
+        dst = STATE / src.relative_to(RUNS)
+        if not dst.exists():
             dst.parent.mkdir(parents=True, exist_ok=True)
-            if rel in before:
-                before.pop(rel).rename(dst)
-            else:
-                _deflated_copy(src, dst)
-            kept.append(dst)
-    shutil.rmtree(held_over, ignore_errors=True)  # the ones no longer kept
+            _deflated_copy(src, dst)
+        kept.append(dst)
     for folder in sorted(p for p in RUNS.rglob("*") if p.is_dir() and p != steps_dir):
         files = STATE_FILES
         if folder == RUNS / "experiment" and finished(folder) and waiting and (folder / "rest.checkpoint.h5").exists():
