@@ -23,6 +23,7 @@ from pathlib import Path
 
 from erodem.config.scenario import load_scenario
 from erodem.schedules import GradientSchedule
+from erodem.simulation.branch import STEPS_FOLDER  # the folder of a run's kept step checkpoints
 from erodem.simulation.outputs import RESOLVED_SCENARIO_FILE
 
 
@@ -34,8 +35,6 @@ def run_schedule(run_dir: Path) -> GradientSchedule:
     return schedule
 
 
-#: the folder of a run's kept step checkpoints
-STEPS_FOLDER = "steps"
 
 
 def step_checkpoint_name(schedule: GradientSchedule, k: int) -> str:

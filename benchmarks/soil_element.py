@@ -326,15 +326,14 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
             return None
         print(f"{name}: packed in {time.perf_counter() - t0:.0f} s", flush=True)
     if from_checkpoint is not None and not (run_dir / "checkpoint.h5").exists():
-        from erodem.simulation.branch import branch_from_checkpoint
+        from erodem.simulation.branch import branch_from_checkpoint, kept_checkpoint_origin
 
-        source = from_checkpoint.parent.parent  # the run folder of its steps/ folder
+        source = kept_checkpoint_origin(from_checkpoint)
         if not from_checkpoint.exists():
             print(f"{name}: cannot start: {source.name} kept no checkpoint {from_checkpoint.name} "
                   f"(benchmarks/keep_step_checkpoints.py keeps one a step while it runs)", flush=True)
             return None
-        if not (source / "specimen.h5").exists():  # a restored folder: its copy is the packed one
-            shutil.copyfile(packed / "specimen.h5", source / "specimen.h5")
+        _restore_specimen_copy(source, packed)
         t = branch_from_checkpoint(scenario, source, from_checkpoint, run_dir)
         print(f"{name}: starts from {source.name}'s {from_checkpoint.name} (t = {t:g} s)", flush=True)
     if from_rest is not None and not (run_dir / "checkpoint.h5").exists():
@@ -344,8 +343,7 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
         if not (RUNS / from_rest / REST_CHECKPOINT_FILE).exists():
             print(f"{name}: waits for the end of {from_rest}'s rest (its {REST_CHECKPOINT_FILE})", flush=True)
             return None
-        if not (RUNS / from_rest / "specimen.h5").exists():  # a restored folder: its copy is the packed one
-            shutil.copyfile(packed / "specimen.h5", RUNS / from_rest / "specimen.h5")
+        _restore_specimen_copy(RUNS / from_rest, packed)
         rest = branch_from_rest(scenario, RUNS / from_rest, run_dir)
         print(f"{name}: starts at the end of {from_rest}'s rest (t = {rest:g} s)", flush=True)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -361,6 +359,14 @@ def run_variant(name: str, scenario_path: Path, specimen_key: str | None = None,
     except RunError as err:
         print(f"{name}: stopped: {err}", flush=True)
         return None
+
+
+def _restore_specimen_copy(source: Path, packed: Path) -> None:
+    """Put the packed specimen back into the run folder ``source`` a variant branches from,
+    where it lacks its copy (a folder restored from the state, which does not keep a run's
+    copy of a packed specimen: :func:`save_state`)."""
+    if not (source / "specimen.h5").exists():
+        shutil.copyfile(packed / "specimen.h5", source / "specimen.h5")
 
 
 def save_state() -> list[Path]:

@@ -100,3 +100,14 @@ def test_a_ramp_that_differs_before_the_checkpoint_is_refused(runs, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "applies other gradients" in err and "step 1 starts" in err
     assert not (runs / "refused" / "checkpoint.h5").exists()
+
+
+def test_a_kept_checkpoint_belongs_to_the_run_folder_above_its_steps_folder(tmp_path):
+    """`erodem run --from-checkpoint` and the study's held variant find the source run the same
+    way: the folder above a kept checkpoint's steps/ folder, or a run's own checkpoint's folder."""
+    from erodem.simulation.branch import STEPS_FOLDER, kept_checkpoint_origin
+
+    run = tmp_path / "experiment"
+    assert kept_checkpoint_origin(run / STEPS_FOLDER / "step-7-i0.8.checkpoint.h5") == run
+    assert kept_checkpoint_origin(run / "checkpoint.h5") == run
+    assert kept_checkpoint_origin(str(run / "steps" / "step-1-i0.2.checkpoint.h5")) == run

@@ -61,10 +61,10 @@ def run(args) -> int:
         if kept is not None:
             from pathlib import Path
 
-            from erodem.simulation.branch import branch_from_checkpoint
+            from erodem.simulation.branch import branch_from_checkpoint, kept_checkpoint_origin
 
             kept = Path(kept)
-            origin = kept.parent.parent if kept.parent.name == "steps" else kept.parent
+            origin = kept_checkpoint_origin(kept)
             t_kept = branch_from_checkpoint(sim.scenario, origin, kept, args.output)
             print(f"erodem run: starting from {kept.name} (t = {t_kept:g} s) of the run in {origin}",
                   file=sys.stderr)

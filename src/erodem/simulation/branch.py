@@ -33,7 +33,12 @@ from pathlib import Path
 
 from erodem.simulation.errors import RunFolderError
 
-__all__ = ["branch_from_checkpoint", "branch_from_rest", "ramp_only_differences"]
+__all__ = ["STEPS_FOLDER", "branch_from_checkpoint", "branch_from_rest", "kept_checkpoint_origin",
+           "ramp_only_differences"]
+
+#: the folder, in a run's folder, of the checkpoints kept at its gradient steps' starts
+#: (benchmarks/keep_step_checkpoints.py)
+STEPS_FOLDER = "steps"
 
 #: what may differ between a run and the run whose rest it starts from (dotted keys of the
 #: resolved scenario)
@@ -90,6 +95,13 @@ def branch_from_rest(scenario, source_dir: str | Path, target_dir: str | Path) -
                                 f"{source.resolve()}: its specimen, checkpoint, series and snapshots up to there",
           "--from-rest")
     return rest
+
+
+def kept_checkpoint_origin(kept: str | Path) -> Path:
+    """The folder of the run that kept the checkpoint ``kept``: the run folder above its
+    :data:`STEPS_FOLDER`, or the checkpoint's own folder (a run's own checkpoint)."""
+    kept = Path(kept)
+    return kept.parent.parent if kept.parent.name == STEPS_FOLDER else kept.parent
 
 
 def branch_from_checkpoint(scenario, source_dir: str | Path, kept: str | Path, target_dir: str | Path) -> float:
