@@ -202,20 +202,22 @@ def test_uniform_density_scaling_is_a_change_of_time_unit():
     np.testing.assert_allclose(runs[1], runs[0], rtol=0.0, atol=1e-9 * moved)
 
 
-def _settling_checks(raised_gravity_tol):
-    """The equilibrium checks (stage, gravity factor, steps, ratio) of a few dozen 2 mm grains
-    settled in a Ø 8 x 6 mm tube (10, 3.16, 1 g), each stage's budget 20,000 steps."""
+def _settling_checks(raised_gravity_tol=None, max_steps=20_000, settling_timestep_safety=None, dt=False):
+    """The equilibrium checks (stage, gravity factor, steps, ratio, and with ``dt`` the step)
+    of a few dozen 2 mm grains settled in a Ø 8 x 6 mm tube (10, 3.16, 1 g), each stage's
+    budget ``max_steps``."""
     from erodem.specimen import DemSettings, Fraction, Grading, SampleSpec, generate
 
     checks = []
     spec = SampleSpec(0.008, 0.006, Grading([Fraction.single(2e-3, 1.0, "grain")]), porosity=0.5, seed=1,
-                      packing=PackingParameters(max_steps=20_000, deposition_steps=2000, final_steps=100,
-                                                check_interval=100, raised_gravity_tol=raised_gravity_tol))
+                      packing=PackingParameters(max_steps=max_steps, deposition_steps=2000, final_steps=100,
+                                                check_interval=100, raised_gravity_tol=raised_gravity_tol,
+                                                settling_timestep_safety=settling_timestep_safety))
     generate(spec, dem=DemSettings(), progress=lambda ev: checks.append(
-        (ev.stage, ev.gravity_factor, ev.steps, ev.unbalanced_force_ratio)))
+        (ev.stage, ev.gravity_factor, ev.steps, ev.unbalanced_force_ratio) + ((ev.dt,) if dt else ())))
     stages: dict[tuple, list] = {}
-    for stage, gravity, steps, ratio in checks:
-        stages.setdefault((stage, gravity), []).append((steps, ratio))
+    for stage, gravity, *rest in checks:
+        stages.setdefault((stage, gravity), []).append(tuple(rest))
     return stages
 
 
@@ -243,17 +245,39 @@ def test_the_raised_gravity_stages_end_at_their_own_tolerance_the_last_at_equili
     assert under_g[-1][0] - under_g[0][0] == budget - 100  # the first check is 100 steps in
 
 
+def test_the_settling_stages_take_their_own_step_safety_the_other_stages_the_default():
+    """``settling_timestep_safety`` sets the settling stages' step to that fraction of the
+    critical step of the contacts at each stage's start (here 0.6 against the default 0.3: twice
+    the step, to round-off), and leaves every stage before them bit for bit as it was (issue 24
+    item 2: the settling is 59 % of the settled test model's packing steps, all at 0.3 x critical)."""
+    base = _settling_checks(max_steps=2000, dt=True)
+    fast = _settling_checks(max_steps=2000, settling_timestep_safety=0.6, dt=True)
+    keys = list(base)
+    settling = [key for key in keys if key[0] == "settling"]
+    before = keys[:keys.index(settling[0])]
+    assert before and all(fast[key] == base[key] for key in before)  # deposition, growth: the same
+    assert len(settling) == 3  # 10, 3.16, 1 g
+    for key in settling:
+        dt_base, dt_fast = base[key][0][-1], fast[key][0][-1]
+        if key == settling[0]:  # the same bed at the stage's start: exactly twice the step
+            assert dt_fast == pytest.approx(2.0 * dt_base, rel=1e-12)
+        else:  # later stages start from their own beds: still about twice
+            assert 1.6 < dt_fast / dt_base < 2.4
+
+
+@pytest.mark.parametrize("key, value", [("raised_gravity_tol", 1e-3), ("settling_timestep_safety", 0.6)])
 @pytest.mark.parametrize("preparation", ["confined", "layered"])
-def test_raised_gravity_tol_outside_the_settled_preparation_is_refused(preparation):
-    """Only the settled preparation settles under raised gravity: the key elsewhere would be
-    silently ignored, so it is refused naming the key, its value and the preparation."""
+def test_settling_keys_outside_the_settled_preparation_are_refused(preparation, key, value):
+    """Only the settled preparation has the settling stages (under raised gravity): the key
+    elsewhere would be silently ignored, so it is refused naming the key, its value and the
+    preparation."""
     from erodem.config.errors import ScenarioError
     from erodem.config.scenario import load_scenario
 
     doc = {"seed": 1, "sample": {"container": {"diameter": 0.02, "height": 0.02},
                                  "grading": [{"diameter": 2e-3, "mass_fraction": 1.0}], "porosity": 0.45,
-                                 "preparation": preparation, "packing": {"raised_gravity_tol": 1e-3}}}
-    with pytest.raises(ScenarioError, match=rf"sample.packing.raised_gravity_tol = 0.001.*'{preparation}'"):
+                                 "preparation": preparation, "packing": {key: value}}}
+    with pytest.raises(ScenarioError, match=rf"sample.packing.{key} = {value:g}.*'{preparation}'"):
         load_scenario(doc, purpose="pack")
     doc["sample"]["preparation"] = "settled"
-    assert load_scenario(doc, purpose="pack").sample.packing.raised_gravity_tol == 1e-3
+    assert getattr(load_scenario(doc, purpose="pack").sample.packing, key) == value

@@ -267,6 +267,8 @@ class Packing(_Section):
     unloading_stages: Count = Field(DEFAULT_UNLOADING_STAGES, description="stages back to plain gravity")
     raised_gravity_tol: Positive | None = Field(
         None, description="ratio that ends a settling stage under raised gravity [-] (default: unbalanced_force_tol)")
+    settling_timestep_safety: OpenUnit | None = Field(
+        None, description="packing step / critical step in the settling stages [-] (default: timestep_safety)")
     deposition_friction: NonNegative = Field(DEFAULT_DEPOSITION_FRICTION,
                                              description="friction while the skeleton is deposited [-]")
     deposition_unbalanced_force_tol: Positive = Field(DEFAULT_DEPOSITION_UNBALANCED_FORCE_TOL,
@@ -402,13 +404,18 @@ class Sample(_Section):
         return self
 
     @model_validator(mode="after")
-    def _raised_gravity_tol_needs_settled(self):
-        tol = self.packing.raised_gravity_tol
-        if tol is not None and self.preparation != "settled":
-            raise ValueError(
-                f"sample.packing.raised_gravity_tol = {tol:g}: only the settled preparation settles "
-                f"under raised gravity (sample.preparation = {self.preparation!r} does not); "
-                f"remove it or set sample.preparation = \"settled\"")
+    def _settling_keys_need_settled(self):
+        # keys of the settled preparation's settling stages, which the other preparations
+        # do not run: elsewhere they would be silently ignored
+        why = {"raised_gravity_tol": "settles under raised gravity",
+               "settling_timestep_safety": "has the settling stages"}
+        for key, what in why.items():
+            value = getattr(self.packing, key)
+            if value is not None and self.preparation != "settled":
+                raise ValueError(
+                    f"sample.packing.{key} = {value:g}: only the settled preparation {what} "
+                    f"(sample.preparation = {self.preparation!r} does not); "
+                    f"remove it or set sample.preparation = \"settled\"")
         return self
 
     @field_validator("grading")

@@ -209,7 +209,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
     factors = settling_gravity_factors(pk.settling_gravity_factor, pk.unloading_stages)
     for factor in factors:
         _set_gravity(engine, factor)
-        runner.choose_timestep()
+        runner.choose_timestep(pk.settling_timestep_safety)
         raised = factor > 1.0 and pk.raised_gravity_tol is not None
         runner.settle("settling", limit=pk.max_steps, gravity_factor=factor, plateau=True,
                       tol=pk.raised_gravity_tol if raised else None)
@@ -230,7 +230,7 @@ def generate_settled(spec: SampleSpec, dem: DemSettings, progress, grains=None, 
         engine.remove_wall("lid")
         lid_removed = True
         _set_gravity(engine, submerged_gravity_factor(spec.density))
-        runner.choose_timestep()
+        runner.choose_timestep(pk.settling_timestep_safety)
         runner.settle("submerged", limit=pk.max_steps, plateau=True, check_overlap=True)
         runner.use_run_timestep()
         state.v[:] = 0.0

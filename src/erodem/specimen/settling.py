@@ -106,6 +106,8 @@ class StageRunner:
         self.scale = 1.0
         self.gravity_factor = 1.0
         self.stiffness_factor = 1.0
+        #: packing step / critical step of the stage under way (:meth:`choose_timestep`)
+        self.safety = pk.timestep_safety
         self.stages: list[StageRecord] = []
         #: the operations' journal, checkpoints and replay (:mod:`erodem.specimen.resume`)
         self.journal = Journal(self, checkpoint, fingerprint)
@@ -115,17 +117,19 @@ class StageRunner:
         preparation reads from the grains between operations and uses later."""
         return self.journal.record(name, compute, rng)
 
-    def choose_timestep(self) -> None:
-        """Packing step (``timestep_bound``): ``timestep_safety`` x the critical step of the
-        current contacts, within [run, factor x run] ("contacts"); or of every contact the
-        Verlet list allows, at most factor x run, re-chosen at every rebuild ("list")."""
+    def choose_timestep(self, safety: float | None = None) -> None:
+        """Packing step (``timestep_bound``): ``safety`` (default ``timestep_safety``) x the
+        critical step of the current contacts, within [run, factor x run] ("contacts"); or
+        of every contact the Verlet list allows, at most factor x run, re-chosen at every
+        rebuild ("list"). The safety holds for the stage (:meth:`run`'s halving too)."""
         e, pk = self.engine, self.pk
+        self.safety = pk.timestep_safety if safety is None else safety
         if pk.timestep_bound == "list":
-            e.set_auto_timestep(pk.timestep_safety, largest=pk.timestep_factor * self.run_dt)
+            e.set_auto_timestep(self.safety, largest=pk.timestep_factor * self.run_dt)
             return
         e.auto_timestep = None
         critical = e.critical_timestep().critical
-        e.dt = max(self.run_dt, min(pk.timestep_factor * self.run_dt, pk.timestep_safety * critical))
+        e.dt = max(self.run_dt, min(pk.timestep_factor * self.run_dt, self.safety * critical))
 
     def use_run_timestep(self) -> None:
         """The run's own step from now on (the final cycles)."""
@@ -142,7 +146,7 @@ class StageRunner:
                 critical = e.critical_timestep().critical
                 if e.dt <= self.run_dt:
                     raise SpecimenError(f"dem.timestep: {exc}") from exc
-                e.dt = max(self.run_dt, min(0.5 * e.dt, self.pk.timestep_safety * critical))
+                e.dt = max(self.run_dt, min(0.5 * e.dt, self.safety * critical))
 
     def report(self, stage: str, scale: float) -> None:
         self.scale = scale

@@ -173,6 +173,12 @@ _PACKING_DOC = """How the specimen is packed (radius expansion, then settling; d
         stage before the last, at g); None: ``unbalanced_force_tol``. Those stages only
         hurry the rearrangements on; the stage under g still ends at
         ``unbalanced_force_tol``.
+    settling_timestep_safety : float or None
+        Packing step / critical step in the settling stages (under raised gravity, under g
+        and submerged: frictional, at the run's stiffness), in (0, 1); None:
+        ``timestep_safety``. The growth needs the default's margin (0.8 there ran away);
+        the settling's contacts are already made, and the step is still halved when a
+        rebuild finds it above critical.
     deposition_friction : float
         Grain and wall friction while the skeleton (all but the finest size group)
         is deposited under raised gravity (0: the densest skeleton gravity gives;
