@@ -116,3 +116,25 @@ def test_the_series_track_the_same_grains_in_either_order(bed, tmp_path):
     speeds = {o: [r[f"speed_{lab}"] for lab in sorted(tracked)] for o, (_, r) in rows.items()}
     assert all(v is not None and v > 0.0 for v in speeds["packed"])
     assert speeds["spatial"] == speeds["packed"]
+
+
+def test_no_grain_lost_reads_a_loss_of_exactly_zero_in_either_order(bed, tmp_path):
+    """The series' books opened on the packed order and read on the spatial one (a run
+    resumed in another slot order does this): the same grains, so a loss of exactly 0, not
+    the last bit of a sum taken in another order (it read 1.1e-14 % on the experiment)."""
+    from erodem.config.scenario import load_scenario
+    from erodem.simulation import Simulation
+    from erodem.simulation.rows import SeriesRows
+
+    src = save_specimen(bed, tmp_path / "bed.h5")
+    models = {}
+    for order in ("packed", "spatial"):
+        doc = {"name": "order", "sample": {"file": str(src)}, "dem": {"grain_order": order},
+               "loading": {"gradient": {"kind": "constant", "value": 0.0}, "duration": 1e-4}}
+        sim = Simulation(load_scenario(doc), tmp_path / order)
+        models[order] = sim.build()
+    books = SeriesRows(models["packed"], sim.geometry, 1, 0.25 * sim.geometry.sample_height)
+    row = books.row(models["spatial"])
+    assert not np.array_equal(models["spatial"].engine.state.mass, models["packed"].engine.state.mass)
+    for column in ("mass_loss_percent", "mass_loss_coarse_percent", "mass_loss_fine_percent"):
+        assert row[column] == 0.0, column

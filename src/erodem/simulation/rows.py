@@ -69,9 +69,9 @@ class SeriesRows:
         self.fine_fraction = fine_fraction_of(s.fraction, s.radius)
         is_fine = s.fraction == self.fine_fraction
         m = s.mass
-        self.initial_mass = float(m.sum())
-        self.initial_mass_coarse = float(m[~is_fine].sum())
-        self.initial_mass_fine = float(m[is_fine].sum())
+        self.initial_mass = _total(m)
+        self.initial_mass_coarse = _total(m[~is_fine])
+        self.initial_mass_fine = _total(m[is_fine])
         self.initial_grains = int(s.n)
         #: label -> persistent grain id
         self.tracked = pick_tracked_grains(s.ids, s.x[:, 2], is_fine, seed)
@@ -102,9 +102,9 @@ class SeriesRows:
             # skeleton moves, not when fines leave (report/critical.py's expansion measure)
             "skeleton_porosity_mean": float(np.mean(self.regions.porosity(s.x[~is_fine], s.radius[~is_fine]))),
             "porosity_middle_cells": float((n_cells[:, :, self.middle_layer] * mid).sum() / mid.sum()),
-            "mass_loss_percent": _loss(m.sum(), self.initial_mass),
-            "mass_loss_coarse_percent": _loss(m[~is_fine].sum(), self.initial_mass_coarse),
-            "mass_loss_fine_percent": _loss(m[is_fine].sum(), self.initial_mass_fine),
+            "mass_loss_percent": _loss(_total(m), self.initial_mass),
+            "mass_loss_coarse_percent": _loss(_total(m[~is_fine]), self.initial_mass_coarse),
+            "mass_loss_fine_percent": _loss(_total(m[is_fine]), self.initial_mass_fine),
             "n_grains": s.n, "n_eroded": model.eroded.count,
         }
         # every fine, not six tracked ones: initiation reads as the fines turning from settling
@@ -172,6 +172,13 @@ def measurement_regions(geometry, measurement_radius: float | None = None):
         geometry.center, geometry.container_radius, geometry.z_bottom, geometry.sample_height,
         radius=measurement_radius,
     )
+
+
+def _total(mass: np.ndarray) -> float:
+    """The grains' total mass [kg], exactly rounded (``math.fsum``): the same bits in any
+    order of the grains, so a run resumed in another slot order (``dem.grain_order``), or
+    with no grain lost, reads a loss of exactly 0, not one ulp of the total (1e-14 %)."""
+    return math.fsum(mass.tolist())
 
 
 def _loss(mass: float, initial: float) -> float:
