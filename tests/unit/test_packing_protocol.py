@@ -245,24 +245,50 @@ def test_the_raised_gravity_stages_end_at_their_own_tolerance_the_last_at_equili
     assert under_g[-1][0] - under_g[0][0] == budget - 100  # the first check is 100 steps in
 
 
-def test_the_settling_stages_take_their_own_step_safety_the_other_stages_the_default():
-    """``settling_timestep_safety`` sets the settling stages' step to that fraction of the
-    critical step of the contacts at each stage's start (here 0.6 against the default 0.3: twice
-    the step, to round-off), and leaves every stage before them bit for bit as it was (issue 24
-    item 2: the settling is 59 % of the settled test model's packing steps, all at 0.3 x critical)."""
-    base = _settling_checks(max_steps=2000, dt=True)
-    fast = _settling_checks(max_steps=2000, settling_timestep_safety=0.6, dt=True)
+def _chosen_steps(monkeypatch, **kwargs):
+    """:func:`_settling_checks` (with the step), and each step the packing chose
+    (``StageRunner.choose_timestep``): (safety, the current contacts' critical step [s], the
+    step chosen [s], the run's step [s], the largest allowed [s])."""
+    from erodem.specimen.settling import StageRunner
+
+    chosen, choose = [], StageRunner.choose_timestep
+
+    def spy(self, safety=None):
+        choose(self, safety)
+        chosen.append((self.safety, self.engine.critical_timestep().critical, self.engine.dt,
+                       self.run_dt, self.pk.timestep_factor * self.run_dt))
+
+    with monkeypatch.context() as patch:
+        patch.setattr(StageRunner, "choose_timestep", spy)
+        return _settling_checks(dt=True, **kwargs), chosen
+
+
+def test_the_settling_stages_take_their_own_step_safety_the_other_stages_the_default(monkeypatch):
+    """``settling_timestep_safety`` sets each settling stage's step to that fraction of the
+    critical step of the contacts at the stage's start (here 0.6 against the default 0.3), and
+    leaves every stage before them bit for bit as it was (issue 24 item 2: the settling is 59 %
+    of the settled test model's packing steps, all at 0.3 x critical)."""
+    base, base_chosen = _chosen_steps(monkeypatch, max_steps=2000)
+    fast, fast_chosen = _chosen_steps(monkeypatch, max_steps=2000, settling_timestep_safety=0.6)
     keys = list(base)
     settling = [key for key in keys if key[0] == "settling"]
     before = keys[:keys.index(settling[0])]
     assert before and all(fast[key] == base[key] for key in before)  # deposition, growth: the same
     assert len(settling) == 3  # 10, 3.16, 1 g
-    for key in settling:
-        dt_base, dt_fast = base[key][0][-1], fast[key][0][-1]
-        if key == settling[0]:  # the same bed at the stage's start: exactly twice the step
-            assert dt_fast == pytest.approx(2.0 * dt_base, rel=1e-12)
-        else:  # later stages start from their own beds: still about twice
-            assert 1.6 < dt_fast / dt_base < 2.4
+    # the steps chosen with the key set: the stages before the settling at the default, then
+    # one a settling stage at 0.6, none of them held by the run's step or the largest allowed
+    default = PackingParameters().timestep_safety
+    for chosen, safety in ((base_chosen, default), (fast_chosen, 0.6)):
+        at_settling = chosen[-len(settling):]
+        assert all(s == default for s, *_ in chosen[:-len(settling)])
+        for (s, critical, dt, run_dt, largest), key in zip(at_settling, settling):
+            assert s == safety and run_dt < dt < largest
+            assert dt == pytest.approx(safety * critical, rel=1e-12)  # Δt / Δt_critical = safety
+    # and the stages run at it: each settling stage's first check reads the step chosen for it
+    for checks, chosen in ((base, base_chosen), (fast, fast_chosen)):
+        assert [checks[key][0][-1] for key in settling] == [dt for _, _, dt, *_ in chosen[-len(settling):]]
+    # the same bed at the first settling stage's start: exactly twice the step
+    assert fast[settling[0]][0][-1] == pytest.approx(2.0 * base[settling[0]][0][-1], rel=1e-12)
 
 
 @pytest.mark.parametrize("key, value", [("raised_gravity_tol", 1e-3), ("settling_timestep_safety", 0.6)])
