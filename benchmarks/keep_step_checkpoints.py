@@ -35,8 +35,6 @@ def run_schedule(run_dir: Path) -> GradientSchedule:
     return schedule
 
 
-
-
 def step_checkpoint_name(schedule: GradientSchedule, k: int) -> str:
     """The name of step k's kept checkpoint: ``step-<k>-i<gradient>.checkpoint.h5``."""
     return f"step-{k}-i{schedule.step_value(k)!r}.checkpoint.h5"

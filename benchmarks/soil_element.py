@@ -234,7 +234,7 @@ def held_loading(experiment_dir: Path) -> tuple[dict, int] | None:
     gradient resolved; None before, or where it failed in its first step (no step below it)."""
     import tomllib
 
-    from erodem.config.scenario import longer_hold_step
+    from erodem.config.scenario import load_scenario, longer_hold_step
     from erodem.schedules import GradientSchedule
 
     summary = experiment_dir / "summary.json"
@@ -250,8 +250,6 @@ def held_loading(experiment_dir: Path) -> tuple[dict, int] | None:
     if not k_f:  # None (not a step of this ramp) or 0 (the first step: none below it)
         return None
     k = k_f - 1
-    from erodem.config.scenario import load_scenario
-
     hold_from = GradientSchedule.from_config(load_scenario(EXPERIMENT["experiment"]).loading.gradient).step_value(k)
     steps = round((loading["duration"] - ramp["rest"]) / ramp["period"])
     duration = ramp["rest"] + k * ramp["period"] + (steps - k) * HELD_PERIOD_S

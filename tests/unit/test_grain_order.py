@@ -95,20 +95,29 @@ def test_a_resumed_run_loads_the_ordered_specimen_its_start_kept(bed, tmp_path):
     assert np.array_equal(again.engine.state.x, kept.state.x)
 
 
-def test_the_series_track_the_same_grains_in_either_order(bed, tmp_path):
-    """The tracked grains are picked by id and found by id in every row: the same grains,
-    with the same speeds, in the packed and in the spatial order."""
+def _built_in_each_order(bed, tmp_path) -> dict:
+    """order -> (simulation, built model) of a still run of ``bed`` in the packed and in the
+    spatial grain order."""
     from erodem.config.scenario import load_scenario
     from erodem.simulation import Simulation
-    from erodem.simulation.rows import SeriesRows
 
     src = save_specimen(bed, tmp_path / "bed.h5")
-    rows = {}
+    built = {}
     for order in ("packed", "spatial"):
         doc = {"name": "order", "sample": {"file": str(src)}, "dem": {"grain_order": order},
                "loading": {"gradient": {"kind": "constant", "value": 0.0}, "duration": 1e-4}}
         sim = Simulation(load_scenario(doc), tmp_path / order)
-        model = sim.build()
+        built[order] = (sim, sim.build())
+    return built
+
+
+def test_the_series_track_the_same_grains_in_either_order(bed, tmp_path):
+    """The tracked grains are picked by id and found by id in every row: the same grains,
+    with the same speeds, in the packed and in the spatial order."""
+    from erodem.simulation.rows import SeriesRows
+
+    rows = {}
+    for order, (sim, model) in _built_in_each_order(bed, tmp_path).items():
         books = SeriesRows(model, sim.geometry, 1, 0.25 * sim.geometry.sample_height)
         rows[order] = (books.tracked, books.row(model))
     tracked = rows["packed"][0]
@@ -122,18 +131,12 @@ def test_no_grain_lost_reads_a_loss_of_exactly_zero_in_either_order(bed, tmp_pat
     """The series' books opened on the packed order and read on the spatial one (a run
     resumed in another slot order does this): the same grains, so a loss of exactly 0, not
     the last bit of a sum taken in another order (it read 1.1e-14 % on the experiment)."""
-    from erodem.config.scenario import load_scenario
-    from erodem.simulation import Simulation
     from erodem.simulation.rows import SeriesRows
 
-    src = save_specimen(bed, tmp_path / "bed.h5")
-    models = {}
-    for order in ("packed", "spatial"):
-        doc = {"name": "order", "sample": {"file": str(src)}, "dem": {"grain_order": order},
-               "loading": {"gradient": {"kind": "constant", "value": 0.0}, "duration": 1e-4}}
-        sim = Simulation(load_scenario(doc), tmp_path / order)
-        models[order] = sim.build()
-    books = SeriesRows(models["packed"], sim.geometry, 1, 0.25 * sim.geometry.sample_height)
+    built = _built_in_each_order(bed, tmp_path)
+    models = {order: model for order, (_, model) in built.items()}
+    geometry = built["packed"][0].geometry
+    books = SeriesRows(models["packed"], geometry, 1, 0.25 * geometry.sample_height)
     row = books.row(models["spatial"])
     assert not np.array_equal(models["spatial"].engine.state.mass, models["packed"].engine.state.mass)
     for column in ("mass_loss_percent", "mass_loss_coarse_percent", "mass_loss_fine_percent"):
